@@ -129,6 +129,7 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
     print(
         f"== navigation table: {len(names)} scans, agents {args.agents}, starts {args.starts}, "
         f"episodes {args.episodes}, T=30, PPO steps {args.train_steps}"
+        + (", PPO moves sampled" if args.sample_policies else "")
     )
     results = []
     began = time.perf_counter()
@@ -138,6 +139,8 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
         "episodes": args.episodes,
         "seed": 0,
     }
+    if args.sample_policies:
+        params["sample_policies"] = True
     for name in names:
         saved = args.out / f"scan-{name}.results.json" if args.out is not None else None
         if saved is not None and saved.is_file():
@@ -163,6 +166,7 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
             seed=0,
             train_steps=args.train_steps,
             policy_dir=args.policies,
+            sample_policies=args.sample_policies,
         )
         timing = result["timing"]
         trained = [t for t in result["training"] if not t["reused"]]
@@ -213,6 +217,9 @@ def main() -> None:
     parser.add_argument("--train-steps", type=int, default=None)
     parser.add_argument("--scans", default=None, help="comma-separated scans for the table")
     parser.add_argument("--policies", type=Path, default=None, help="cache of trained policies")
+    parser.add_argument(
+        "--sample-policies", action="store_true", help="PPO agents sample their moves (seeded)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="write results JSON and report")
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument("--skip-table", action="store_true")

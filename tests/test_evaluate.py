@@ -373,10 +373,12 @@ def test_short_maskable_ppo_training_improves_the_mean_reward(
     again = env.train_policy(dom, config, directory=tmp_path)
     assert again.reused and again.key == policy.key
     assert env.mean_episode_reward(again.model, dom, reward, cases) == pytest.approx(after)
-    # The policy as an agent plays by the rules.
-    agent = env.PolicyAgent(again)
-    run = run_episode(agent, dom.episode(0), dom.node_ids[0])
-    check_trajectory(dom, run.trajectory, start=dom.node_ids[0])
+    # The policy as an agent plays by the rules, greedy or sampling (reproducibly).
+    for deterministic in (True, False):
+        agent = env.PolicyAgent(again, deterministic=deterministic, seed=5)
+        runs = [run_episode(agent, dom.episode(0), dom.node_ids[0]) for _ in range(2)]
+        check_trajectory(dom, runs[0].trajectory, start=dom.node_ids[0])
+        assert runs[0].trajectory == runs[1].trajectory
 
 
 # --------------------------------------------------------------------------- the protocol

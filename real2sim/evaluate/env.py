@@ -418,15 +418,32 @@ def train_policy(
 
 
 class PolicyAgent(Agent):
-    """A trained policy as an agent (privileged: it observes the per-node object counts)."""
+    """A trained policy as an agent (privileged: it observes the per-node object counts).
+
+    ``deterministic`` takes the most probable allowed move (SB3's evaluation default);
+    otherwise the move is drawn from the masked policy with a generator seeded by
+    (seed, start, episode), so runs stay reproducible. Short training often leaves a
+    deterministic policy that stays put; sampling shows what the policy has learned.
+    """
 
     privileged = True
 
-    def __init__(self, policy: TrainedPolicy, deterministic: bool = True, threads: int = 1) -> None:
+    def __init__(
+        self, policy: TrainedPolicy, deterministic: bool = True, threads: int = 1, seed: int = 0
+    ) -> None:
         self.policy = policy
         self.name = policy.agent
         self.deterministic = deterministic
         self.threads = threads
+        self.seed = seed
+        self._rng: Any = None
+
+    def reset(self, dom: DomView, episode: int, start: str) -> None:
+        if not self.deterministic:
+            import numpy as np
+
+            key = documents.sha256_json([self.seed, start, episode, self.name])
+            self._rng = np.random.default_rng(int(key[:16], 16))
 
     def act(self, observation: Observation) -> str:
         import numpy as np
@@ -442,10 +459,25 @@ class PolicyAgent(Agent):
         mask = np.zeros(len(dom.node_ids), dtype=bool)
         mask[[dom.index[node] for node in observation.moves]] = True
         with _TorchThreads(self.threads):
-            action, _ = self.policy.model.predict(
-                vector, action_masks=mask, deterministic=self.deterministic
-            )
-        return dom.node_ids[int(action)]
+            if self.deterministic or self._rng is None:
+                action, _ = self.policy.model.predict(vector, action_masks=mask, deterministic=True)
+                return dom.node_ids[int(action)]
+            probabilities = _masked_probabilities(self.policy.model, vector, mask)
+        return dom.node_ids[int(self._rng.choice(len(probabilities), p=probabilities))]
+
+
+def _masked_probabilities(model: Any, vector: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The policy's move probabilities for one observation, zero outside the mask."""
+    import numpy as np
+    import torch
+
+    policy = model.policy
+    observation, _ = policy.obs_to_tensor(vector)
+    with torch.no_grad():
+        distribution = policy.get_distribution(observation, action_masks=mask)
+        probabilities = distribution.distribution.probs[0].cpu().numpy().astype(np.float64)
+    probabilities[~mask] = 0.0
+    return probabilities / probabilities.sum()
 
 
 def mean_episode_reward(

@@ -76,6 +76,9 @@ class EvaluationConfig:
     """Store every agent trajectory (and an aligned optimal one) in the records."""
     threads: int = 1
     """torch threads for training and acting."""
+    sample_policies: bool = False
+    """Learned agents draw their moves from the policy (seeded) instead of taking the most
+    probable one."""
 
 
 def agent_name(agent: str | Agent) -> str:
@@ -395,6 +398,7 @@ def run(
             "scenarios": scenarios_run,
             "no_stay": config.no_stay,
             "train_steps": config.train_steps if uses_learning else None,
+            "sample_policies": config.sample_policies if uses_learning else None,
         },
         "inputs": input_entries,
         "definitions": dict(DEFINITIONS),
@@ -480,7 +484,14 @@ def _instantiate(
                 "key": policy.key,
             }
         )
-        agents.append(env.PolicyAgent(policy, threads=config.threads))
+        agents.append(
+            env.PolicyAgent(
+                policy,
+                deterministic=not config.sample_policies,
+                threads=config.threads,
+                seed=config.seed,
+            )
+        )
     return agents
 
 
