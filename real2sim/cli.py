@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from real2sim import __version__
-from real2sim.console import console, error, info, verbosity, warn
+from real2sim.console import console, detail, error, info, verbosity, warn
 from real2sim.errors import Real2SimError
 
 app = typer.Typer(
@@ -674,6 +674,196 @@ def _show_dom_table(document: dict[str, Any], written: Path) -> None:
         table.add_row(
             entry["name"], entry["scenario"], ", ".join(places), str(entry["destinations"])
         )
+    console.print(table)
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+@app.command(rich_help_panel="Pipeline")
+@reports_errors
+def evaluate(
+    doms: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="DOM files or folders of *.dom.json, one per scenario and graph (several graphs "
+            "are pooled) \\[default: the workspace's newest DOMs].",
+            show_default=False,
+        ),
+    ] = None,
+    agents: Annotated[
+        str,
+        typer.Option(
+            "--agents",
+            "-a",
+            help="Comma-separated: random, oracle (greedy, knows every position), tap "
+            "(transit-aware heuristic), ppo (MaskablePPO, distance reward), tap-ppo "
+            "(interception + finding rewards).",
+        ),
+    ] = "random,oracle,tap,ppo,tap-ppo",
+    starts: Annotated[int, typer.Option("--starts", "-r", help="|r|: start nodes per graph.")] = 10,
+    episodes: Annotated[
+        int, typer.Option("--episodes", "-E", help="E: episodes per start (the DOMs' first E).")
+    ] = 20,
+    scenarios: Annotated[
+        str | None,
+        typer.Option(
+            "--scenarios",
+            help="Dynamic scenarios to run, e.g. random,semi-routine,routine; those not given "
+            "as DOMs are made with domify from a given one \\[default: the DOMs' scenarios]. "
+            "The static baseline always runs.",
+            show_default=False,
+        ),
+    ] = None,
+    no_stay: Annotated[
+        bool, typer.Option("--no-stay", help="Every move goes to a neighbour (no staying).")
+    ] = False,
+    train_steps: Annotated[
+        int, typer.Option("--train-steps", help="MaskablePPO steps per learned agent and DOM.")
+    ] = 50_000,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed of the start nodes, the random agents and training.")
+    ] = 0,
+    sample_policies: Annotated[
+        bool,
+        typer.Option(
+            "--sample-policies",
+            help="Learned agents draw each move from the policy (seeded) instead of taking the "
+            "most probable one.",
+        ),
+    ] = False,
+    policies: Annotated[
+        Path | None,
+        typer.Option(
+            "--policies",
+            help="Where trained policies are kept and reused \\[default: the workspace's "
+            "policies/, else policies/ beside the results].",
+            show_default=False,
+        ),
+    ] = None,
+    trajectories: Annotated[
+        bool,
+        typer.Option("--trajectories", help="Store every trajectory and an aligned optimal one."),
+    ] = False,
+    threads: Annotated[int, typer.Option("--threads", help="torch threads for the policies.")] = 1,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="Results file; the table (.table.md, .table.csv) and the RCS figure (.rcs.png) "
+            "go beside it \\[default: the workspace's results/, else ./<graph>.results.json].",
+            show_default=False,
+        ),
+    ] = None,
+    workspace: WorkspaceOption = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print a JSON summary on stdout.")
+    ] = False,
+) -> None:
+    """Run agents on DOMs and score them against the exact optimum: SR, TA and RCS in the layout
+    of the paper's Table of navigation results (static baseline + each transit scenario)."""
+    from real2sim.console import ImageProgress
+    from real2sim.evaluate import protocol
+    from real2sim.evaluate import stage as evaluation
+
+    names = tuple(filter(None, (name.strip().lower() for name in agents.split(","))))
+    config = protocol.EvaluationConfig(
+        agents=names,
+        starts=starts,
+        episodes=episodes,
+        seed=seed,
+        scenarios=tuple(filter(None, (s.strip() for s in scenarios.split(","))))
+        if scenarios
+        else None,
+        no_stay=no_stay,
+        train_steps=train_steps,
+        policy_dir=policies,
+        keep_trajectories=trajectories,
+        threads=threads,
+        sample_policies=sample_policies,
+    )
+    sources = evaluation.load(doms or [], workspace)
+    with ImageProgress("agent episodes") as bar:
+        outcome = evaluation.run(
+            config, sources, output, progress=bar, log=detail, training_progress=bar.stage
+        )
+    results = outcome.results
+    _print_warnings(results["warnings"])
+    _show_navigation_table(results)
+    training = results["training"]
+    if training:
+        trained = [entry for entry in training if not entry["reused"]]
+        info(
+            f"policies: {len(trained)} trained ({sum(e['seconds'] for e in trained):.0f} s, "
+            f"{sum(e['steps'] for e in trained)} steps), {len(training) - len(trained)} reused, "
+            f"in {_shown(outcome.policy_dir) if outcome.policy_dir else '-'}"
+        )
+    timing = results["timing"]
+    info(
+        f"optimum: {timing['optimum_solves']} exact solves, "
+        f"{timing['optimum_ms_per_solve'] or 0:.1f} ms each; exact TA: "
+        f"{timing['alignment_solves']} solves, {timing['alignment_ms_per_solve'] or 0:.1f} ms each"
+    )
+    info("wrote " + ", ".join(_shown(path) for path in outcome.written.values()))
+    if as_json:
+        _print_json(
+            {
+                "output": str(outcome.written["results"]),
+                "report": {key: str(path) for key, path in outcome.written.items()},
+                "table": results["table"],
+                "training": training,
+                "timing": timing,
+                "warnings": results["warnings"],
+            }
+        )
+
+
+def _shown(path: Path) -> str:
+    """A path as the user would type it from here: relative when it lies below the cwd."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+def _show_navigation_table(results: dict[str, Any]) -> None:
+    from rich.table import Table
+
+    if verbosity.level < 0:
+        return
+    cells = {(r["agent"], r["metric"], r["scenario"]): r for r in results["table"]}
+    present = {key[2] for key in cells}
+    columns = [s for s in ("random", "semi-routine", "routine") if s in present]
+    if len(columns) > 1:  # with one scenario the average repeats it
+        columns.append("average")
+    params = results["params"]
+    table = Table(
+        title="Navigation results (%)",
+        caption=f"{len(results['graphs'])} graph(s), {params['starts']} starts x "
+        f"{params['episodes']} episodes per scenario. RCS = (DOM - Static) / max(DOM, Static) "
+        "x 100: 0 means the agent copes with moving objects as well as with static ones.",
+    )
+    table.add_column("agent", no_wrap=True)
+    table.add_column("scenario", no_wrap=True)
+    for metric in ("SR", "TA"):
+        for part in ("Static", "DOM", "RCS"):
+            table.add_column(f"{metric}\n{part}", justify="right", no_wrap=True)
+    for agent in params["agents"]:
+        for scenario in columns:
+            row = [agent, scenario]
+            for metric in ("SR", "TA"):
+                cell = cells.get((agent, metric, scenario))
+                if cell is None or cell["static"] is None or cell["dom"] is None:
+                    row += ["-", "-", "-"]
+                    continue
+                colour = "green" if abs(cell["rcs"]) < 10 else "yellow"
+                row += [
+                    f"{cell['static']:.1f}",
+                    f"{cell['dom']:.1f}",
+                    f"[{colour}]{cell['rcs']:+.1f}[/]",
+                ]
+            table.add_row(*row, end_section=scenario == columns[-1])
     console.print(table)
 
 

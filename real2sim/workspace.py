@@ -7,6 +7,8 @@ A workspace is a folder (by default ``.real2sim/`` inside the photo folder) hold
     images/                   downscaled working copies, named by the original's sha256
     revisions/r0001-ingest.scene-graph.json, r0002-tag.scene-graph.json, ...
     doms/semi-routine-r0001-<key>.dom.json, ...
+    policies/ppo-<key>.zip    policies real2sim evaluate trained (reused while the DOM is the same)
+    results/r0001-<key>.results.json   real2sim evaluate's results, with .table.md/.csv, .rcs.png
 
 Each stage writes its document atomically first and then the index atomically, so a kill at
 any moment leaves either the old or the new state, never a half-written one; an orphaned
@@ -84,6 +86,15 @@ class Workspace:
         return self.root / "composites"
 
     @property
+    def policies_dir(self) -> Path:
+        """Trained evaluation policies (real2sim evaluate), named by what they were trained on."""
+        return self.root / "policies"
+
+    @property
+    def results_dir(self) -> Path:
+        return self.root / "results"
+
+    @property
     def logs_dir(self) -> Path:
         return self.root / "logs"
 
@@ -141,7 +152,15 @@ class Workspace:
             return removed
         # Only real2sim's own folders: --workspace may name a folder that holds other files.
         candidates = [*self.root.glob(".*.tmp")]
-        for folder in (self.images_dir, self.revisions_dir, self.doms_dir, self.composites_dir):
+        folders = (
+            self.images_dir,
+            self.revisions_dir,
+            self.doms_dir,
+            self.composites_dir,
+            self.policies_dir,
+            self.results_dir,
+        )
+        for folder in folders:
             candidates.extend(folder.rglob(".*.tmp"))
         for path in candidates:
             with contextlib.suppress(OSError):

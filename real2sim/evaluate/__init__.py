@@ -8,6 +8,7 @@ Modules, one concern each:
     agents.py    the agent interface, run_episode, Random, Oracle and the tap heuristic
     env.py       the gymnasium environment, MaskablePPO training, the policy agent
     protocol.py  evaluate(): the paper's protocol and its results document
+    stage.py     real2sim evaluate: which DOMs, where results and policies go, writing them
     report.py    the paper-layout table (markdown, CSV), the RCS figure, the four inferences
     paper.py     the paper's published table
 
@@ -39,7 +40,9 @@ from real2sim.evaluate.metrics import (
 from real2sim.evaluate.optimum import Alignment, EpisodeSearch, Optimum, brute_force, solve
 from real2sim.evaluate.protocol import (
     EvaluationConfig,
+    counterpart,
     evaluate,
+    for_storage,
     group_doms,
     merge_results,
     run,
@@ -71,9 +74,11 @@ __all__ = [
     "TransitAwareAgent",
     "brute_force",
     "check_trajectory",
+    "counterpart",
     "csv_table",
     "cumulative_success_rate",
     "evaluate",
+    "for_storage",
     "group_doms",
     "make_agent",
     "markdown_table",

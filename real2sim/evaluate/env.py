@@ -349,6 +349,27 @@ def _progress_callback(progress: Callable[[int, int], None], total: int) -> Any:
     return ReportProgress()
 
 
+def _load_stored_policy(
+    model_path: Path, info_path: Path, key: str, threads: int
+) -> tuple[Any, dict[str, Any]] | None:
+    """A saved policy with this key, or None when there is none or it cannot be read (a damaged
+    file is trained again and overwritten, never trusted)."""
+    from sb3_contrib import MaskablePPO
+
+    if not (model_path.is_file() and info_path.is_file()):
+        return None
+    try:
+        info = json.loads(info_path.read_text(encoding="utf-8"))
+        if not isinstance(info, dict) or info.get("key") != key:
+            return None
+        float(info["seconds"]), int(info["steps"])
+        with _TorchThreads(threads):
+            model = MaskablePPO.load(model_path, device="cpu")
+    except Exception:  # any unreadable cache entry: retrain rather than fail or guess
+        return None
+    return model, info
+
+
 def train_policy(
     dom: DomView,
     config: TrainingConfig,
@@ -364,21 +385,19 @@ def train_policy(
     stem = f"{config.agent}-{key[:16]}"
     if directory is not None:
         model_path, info_path = directory / f"{stem}.zip", directory / f"{stem}.json"
-        if model_path.is_file() and info_path.is_file():
-            info = json.loads(info_path.read_text(encoding="utf-8"))
-            if info.get("key") == key:
-                with _TorchThreads(config.threads):
-                    model = MaskablePPO.load(model_path, device="cpu")
-                return TrainedPolicy(
-                    agent=config.agent,
-                    model=model,
-                    key=key,
-                    steps=int(info["steps"]),
-                    seconds=float(info["seconds"]),
-                    reused=True,
-                    path=model_path,
-                    info=info,
-                )
+        stored = _load_stored_policy(model_path, info_path, key, config.threads)
+        if stored is not None:
+            model, info = stored
+            return TrainedPolicy(
+                agent=config.agent,
+                model=model,
+                key=key,
+                steps=int(info["steps"]),
+                seconds=float(info["seconds"]),
+                reused=True,
+                path=model_path,
+                info=info,
+            )
     env = make_env(dom, config.resolved_reward(), config.no_stay)
     with _TorchThreads(config.threads):
         model = MaskablePPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0)

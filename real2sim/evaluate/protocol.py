@@ -113,9 +113,17 @@ def group_doms(
     return list(groups.values())
 
 
-def static_counterpart(dom: Mapping[str, Any], episodes: int) -> tuple[dict[str, Any], list[str]]:
-    """The static DOM of the same graph, T and seed, with the DOM's objects and places (the RCS
-    baseline), and the objects left out because none of their places is in the graph."""
+def counterpart(
+    dom: Mapping[str, Any], scenario: str, episodes: int
+) -> tuple[dict[str, Any], list[str]]:
+    """A DOM of another scenario on the same graph, T and seed, with the DOM's objects and their
+    places (how the static baseline, or a scenario asked for with ``--scenarios``, is made when
+    it is not given), and the objects left out because none of their places is in the graph.
+
+    A random DOM's objects may have no room in the graph: they are dropped from a room-bound
+    counterpart (static, semi-routine, routine) and named in the second value.
+    """
+    scenario = domify.normalise_scenario(scenario)
     graph = dom["graph"]
     rooms = {node.get("room") for node in graph["nodes"]} - {None}
     node_ids = {str(node["id"]) for node in graph["nodes"]}
@@ -124,7 +132,7 @@ def static_counterpart(dom: Mapping[str, Any], episodes: int) -> tuple[dict[str,
     for entry in dom["objects"]:
         places = [room for room in entry.get("rooms", []) if room in rooms]
         nodes = [node for node in entry.get("nodes", []) if node in node_ids]
-        if not places and not nodes:
+        if scenario != "random" and not places and not nodes:
             skipped.append(entry["name"])
             continue
         habits[entry["name"]] = {
@@ -135,18 +143,23 @@ def static_counterpart(dom: Mapping[str, Any], episodes: int) -> tuple[dict[str,
         }
     if not habits:
         raise InputError(
-            f"cannot derive the static baseline from the {dom['params'].get('scenario')} DOM: "
-            "none of its objects has a room or node in the graph; give a static DOM of the same "
-            "graph (real2sim domify --scenario static)."
+            f"cannot derive a {scenario} DOM from the {dom['params'].get('scenario')} DOM: none "
+            "of its objects has a room or node in the graph; give one made with "
+            f"'real2sim domify --scenario {scenario}' on the same graph."
         )
     config = domify.DomifyConfig(
-        scenario="static",
+        scenario=scenario,
         habits=habits,
         steps=int(dom["steps"]),
         episodes=max(1, episodes),
         seed=int(dom.get("seed", 0)),
     )
     return domify.run(config, dom).document, skipped
+
+
+def static_counterpart(dom: Mapping[str, Any], episodes: int) -> tuple[dict[str, Any], list[str]]:
+    """The static DOM of the same graph, T and seed, with the DOM's objects (the RCS baseline)."""
+    return counterpart(dom, "static", episodes)
 
 
 def _check_group(group: Mapping[str, Mapping[str, Any]], episodes: int) -> None:
@@ -232,8 +245,13 @@ def run(
     inputs: Iterable[Mapping[str, Any]] = (),
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] | None = None,
+    training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
 ) -> dict[str, Any]:
-    """The protocol (module docstring) on every graph of ``groups``; returns a results document."""
+    """The protocol (module docstring) on every graph of ``groups``; returns a results document
+    (with the run's ``timing``; :func:`for_storage` is what to write).
+
+    ``progress(done, total)`` counts agent episodes; ``training_progress(description)`` gives a
+    ``(steps done, steps)`` callback for each policy trained."""
     if config.starts < 1:
         raise InputError(f"--starts must be at least 1, got {config.starts}.")
     if config.episodes < 1:
@@ -257,27 +275,32 @@ def run(
     prepared: list[dict[str, Mapping[str, Any]]] = []
     for group in groups:
         group = _normalised(group)
-        dynamic = [s for s in DYNAMIC_SCENARIOS if s in group and (wanted is None or s in wanted)]
-        missing = [s for s in (wanted or ()) if s not in group and s != "static"]
-        if missing:
-            raise InputError(
-                f"scenario(s) {', '.join(missing)} asked for but no such DOM was given."
-            )
-        if not dynamic:
+        given = [s for s in (*DYNAMIC_SCENARIOS, "static") if s in group]
+        if not any(s in group for s in DYNAMIC_SCENARIOS) and wanted is None:
             raise InputError(
                 "no dynamic DOM (random, semi-routine or routine) to evaluate against the static "
-                "baseline."
+                "baseline; give one, or name the scenarios to derive with --scenarios."
             )
-        if "static" not in group:
-            # Room-bound objects first: a random DOM's objects may have no room in the graph.
-            order = [s for s in ("semi-routine", "routine", "random") if s in group]
-            base = group[order[0]]
-            group["static"], skipped = static_counterpart(base, max(config.episodes, 1))
+        # Scenarios asked for but not given, and the static baseline, are made with domify from
+        # a given DOM: room-bound objects first, since a random DOM's objects may have no room.
+        missing = [s for s in ("static", *(wanted or ())) if s not in group]
+        base_scenario = next(
+            s for s in ("semi-routine", "routine", "static", "random") if s in group
+        )
+        base = group[base_scenario]
+        for scenario in dict.fromkeys(missing):
+            group[scenario], skipped = counterpart(base, scenario, max(config.episodes, 1))
             warnings.append(
-                f"graph {str(base.get('graph_sha256', ''))[:12]}: no static DOM given; derived "
-                f"one with domify from the {order[0]} DOM (scenario static, seed "
-                f"{base.get('seed', 0)}, the same objects and places"
+                f"graph {str(base.get('graph_sha256', ''))[:12]}: no {scenario} DOM given; derived "
+                f"one with domify from the {base_scenario} DOM (scenario {scenario}, seed "
+                f"{base.get('seed', 0)}, the same T, objects and places"
                 + (f"; without {', '.join(skipped)}: no place in the graph)." if skipped else ").")
+            )
+        dynamic = [s for s in DYNAMIC_SCENARIOS if s in group and (wanted is None or s in wanted)]
+        if not dynamic:
+            raise InputError(
+                f"no dynamic scenario to evaluate (given: {', '.join(given)}); name one with "
+                "--scenarios random,semi-routine,routine."
             )
         selected = {"static": group["static"], **{s: group[s] for s in dynamic}}
         _check_group(selected, config.episodes)
@@ -316,7 +339,9 @@ def run(
         )
         for scenario, document in group.items():
             view = static_view if scenario == "static" else DomView(document, f"{scenario} DOM")
-            agents = _instantiate(config, view, scenario, graph_index, training, log)
+            agents = _instantiate(
+                config, view, scenario, graph_index, training, log, training_progress
+            )
             searches = [
                 EpisodeSearch(view.episode(e), config.no_stay) for e in range(config.episodes)
             ]
@@ -421,6 +446,23 @@ def run(
     return document
 
 
+RUN_FACTS: tuple[str, ...] = ("seconds", "reused", "policy_path")
+"""Training entries' fields that describe this run (how long, from the cache or not, where),
+not its results."""
+
+
+def for_storage(results: Mapping[str, Any]) -> dict[str, Any]:
+    """The results document as written: without ``timing`` and the training entries' run facts,
+    so the same DOMs, agents and seed give a byte-identical file whether policies were trained
+    now or loaded, and however busy the machine was."""
+    stored = {key: value for key, value in results.items() if key != "timing"}
+    stored["training"] = [
+        {key: value for key, value in entry.items() if key not in RUN_FACTS}
+        for entry in results.get("training", [])
+    ]
+    return stored
+
+
 def _per(seconds: float, count: int) -> float | None:
     return round(seconds * 1000 / count, 3) if count else None
 
@@ -446,6 +488,7 @@ def _instantiate(
     graph_index: int,
     training: list[dict[str, Any]],
     log: Callable[[str], None] | None,
+    training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
 ) -> list[Agent]:
     """The agents for one DOM: built-ins made fresh, learned ones trained (or loaded)."""
     agents: list[Agent] = []
@@ -459,8 +502,9 @@ def _instantiate(
             continue
         from real2sim.evaluate import env
 
+        description = f"{name} on the {scenario} DOM of graph {graph_index + 1}"
         if log is not None:
-            log(f"training {name} on the {scenario} DOM of graph {graph_index + 1}")
+            log(f"policy for {description}")
         policy = env.train_policy(
             dom,
             env.TrainingConfig(
@@ -471,6 +515,7 @@ def _instantiate(
                 threads=config.threads,
             ),
             directory=config.policy_dir,
+            progress=training_progress(f"training {description}") if training_progress else None,
         )
         training.append(
             {
@@ -478,10 +523,12 @@ def _instantiate(
                 "scenario": scenario,
                 "agent": name,
                 "steps": policy.steps,
+                "key": policy.key,
+                "policy": policy.path.name if policy.path is not None else None,
+                # Run facts, not results: for_storage() leaves them out of the document.
                 "seconds": round(policy.seconds, 3),
                 "reused": policy.reused,
-                "policy": str(policy.path) if policy.path is not None else None,
-                "key": policy.key,
+                "policy_path": str(policy.path) if policy.path is not None else None,
             }
         )
         agents.append(
@@ -609,11 +656,13 @@ def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     order = [s for s in ("static", *DYNAMIC_SCENARIOS) if s in scenarios]
     timing: dict[str, Any] = {}
     for key in ("optimum_solves", "optimum_seconds", "alignment_solves", "alignment_seconds"):
-        timing[key] = sum(r["timing"][key] for r in results)
+        timing[key] = sum(r.get("timing", {}).get(key, 0) for r in results)
     timing["optimum_ms_per_solve"] = _per(timing["optimum_seconds"], timing["optimum_solves"])
     timing["alignment_ms_per_solve"] = _per(timing["alignment_seconds"], timing["alignment_solves"])
     timing["agent_seconds"] = {
-        name: round(sum(r["timing"]["agent_seconds"].get(name, 0.0) for r in results), 3)
+        name: round(
+            sum(r.get("timing", {}).get("agent_seconds", {}).get(name, 0.0) for r in results), 3
+        )
         for name in names
     }
     return {

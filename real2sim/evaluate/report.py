@@ -115,6 +115,8 @@ def rcs_figure(results: Mapping[str, Any]) -> Figure:
 
     cells = _cells(results)
     columns = _columns(results)
+    if len(columns) == 2:  # one scenario: its average is the same bars again
+        columns = columns[:1]
     agents = list(results["params"]["agents"])
     figure = Figure(figsize=(max(6.0, 1.3 * len(agents) + 2), 6.5), layout="constrained")
     FigureCanvasAgg(figure)
@@ -136,13 +138,35 @@ def rcs_figure(results: Mapping[str, Any]) -> Figure:
     return figure
 
 
+def _markdown_report(results: Mapping[str, Any]) -> str:
+    params = results["params"]
+    graphs = results["graphs"]
+    lines = [
+        "# Navigation results",
+        "",
+        f"{len(graphs)} graph(s), agents {', '.join(params['agents'])}; {params['starts']} starts "
+        f"x {params['episodes']} episodes x T={graphs[0]['steps'] if graphs else '?'} per "
+        f"scenario; seed {params['seed']}"
+        + (f"; PPO {params['train_steps']} steps" if params.get("train_steps") else "")
+        + ("; no staying" if params.get("no_stay") else "")
+        + ". SR and TA in %, RCS = (DOM - Static) / max(DOM, Static) x 100; rows 'paper ...' are"
+        " the paper's Table of navigation results.",
+        "",
+        markdown_table(results, compare_paper=True),
+        "## The paper's inferences on these numbers",
+        "",
+        inferences_markdown(paper_inferences(results)),
+    ]
+    return "\n".join(lines)
+
+
 def write_report(
     results: Mapping[str, Any], directory: Path, stem: str = "results"
 ) -> dict[str, Path]:
     """Write ``<stem>.table.md``, ``<stem>.table.csv`` and ``<stem>.rcs.png`` (atomically)."""
     written: dict[str, Path] = {}
     for suffix, text in (
-        ("table.md", markdown_table(results, compare_paper=True)),
+        ("table.md", _markdown_report(results)),
         ("table.csv", csv_table(results)),
     ):
         path = directory / f"{stem}.{suffix}"
