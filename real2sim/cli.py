@@ -751,8 +751,8 @@ def evaluate(
         typer.Option(
             "--output",
             "-o",
-            help="Results file; the table (.table.md, .table.csv) and the RCS figure (.rcs.png) "
-            "go beside it \\[default: the workspace's results/, else ./<graph>.results.json].",
+            help="Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, "
+            ".csr.png) go beside it \\[default: the workspace's results/, else ./<graph>.results.json].",
             show_default=False,
         ),
     ] = None,

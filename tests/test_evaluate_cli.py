@@ -63,7 +63,7 @@ def test_evaluate_after_the_three_commands_uses_the_workspace(
     workspace = tmp_path / "lab_photos" / WORKSPACE
     output = Path(first["output"])
     assert output.parent == workspace / "results" and output.name.endswith(".results.json")
-    for key in ("table.md", "table.csv", "rcs.png"):
+    for key in ("table.md", "table.csv", "rcs.png", "csr.png"):
         assert Path(first["report"][key]).is_file()
     results = documents.read_document(output, expected="results")
     assert results["params"]["scenarios"] == ["static", "semi-routine"]

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 SCENARIO_TITLES: dict[str, str] = {
+    "static": "Static",
     "random": "Random",
     "semi-routine": "Semi-Routine",
     "routine": "Fully-Routine",
@@ -138,6 +139,55 @@ def rcs_figure(results: Mapping[str, Any]) -> Figure:
     return figure
 
 
+def csr_figure(results: Mapping[str, Any]) -> Figure:
+    """The paper's real-world figures on these runs: Cumulative Success Rate after each episode
+    and the mean Time-To-Find per episode, one line per agent, one column per scenario (pooled
+    over graphs and starts). Rising CSR and falling TTF mean an agent learns across episodes."""
+    from collections import defaultdict
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    agents = list(results["params"]["agents"])
+    scenarios = list(results["params"]["scenarios"])
+    pooled = {
+        (row["agent"], row["scenario"]): row["csr"]
+        for row in results["summary"]
+        if row["graph"] == "all"
+    }
+    ttf: dict[tuple[str, str, int], list[int]] = defaultdict(list)
+    for record in results["records"]:
+        if record["ttf"] is not None:
+            ttf[(record["agent"], record["scenario"], record["episode"])].append(record["ttf"])
+    figure = Figure(figsize=(3.2 * len(scenarios) + 1.5, 5.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(2, len(scenarios), sharex=True, squeeze=False)
+    for column, scenario in enumerate(scenarios):
+        top, bottom = axes[0][column], axes[1][column]
+        for agent in agents:
+            csr = pooled.get((agent, scenario))
+            if not csr:
+                continue
+            episodes = list(range(1, len(csr) + 1))
+            (line,) = top.plot(episodes, csr, marker=".", label=agent)
+            means = [
+                sum(v) / len(v) if (v := ttf.get((agent, scenario, e))) else float("nan")
+                for e in episodes
+            ]
+            bottom.plot(episodes, means, marker=".", color=line.get_color())
+        top.set_title(SCENARIO_TITLES.get(scenario, scenario.capitalize()))
+        top.set_ylim(0, 105)
+        top.grid(alpha=0.3)
+        bottom.set_ylim(bottom=0)
+        bottom.grid(alpha=0.3)
+        bottom.set_xlabel("episode")
+    axes[0][0].set_ylabel("CSR (%)")
+    axes[1][0].set_ylabel("TTF (moves to the first object)")
+    axes[0][-1].legend(fontsize="small", loc="lower right")
+    figure.suptitle("Cumulative success rate and time to find, per episode")
+    return figure
+
+
 def _markdown_report(results: Mapping[str, Any]) -> str:
     params = results["params"]
     graphs = results["graphs"]
@@ -163,7 +213,8 @@ def _markdown_report(results: Mapping[str, Any]) -> str:
 def write_report(
     results: Mapping[str, Any], directory: Path, stem: str = "results"
 ) -> dict[str, Path]:
-    """Write ``<stem>.table.md``, ``<stem>.table.csv`` and ``<stem>.rcs.png`` (atomically)."""
+    """Write ``<stem>.table.md``, ``<stem>.table.csv``, ``<stem>.rcs.png`` and ``<stem>.csr.png``
+    (atomically)."""
     written: dict[str, Path] = {}
     for suffix, text in (
         ("table.md", _markdown_report(results)),
@@ -178,6 +229,11 @@ def write_report(
     with documents.atomic_writer(path, "wb") as handle:
         figure.savefig(cast("IO[bytes]", handle), format="png", dpi=120)
     written["rcs.png"] = path
+    path = directory / f"{stem}.csr.png"
+    figure = csr_figure(results)
+    with documents.atomic_writer(path, "wb") as handle:
+        figure.savefig(cast("IO[bytes]", handle), format="png", dpi=110)
+    written["csr.png"] = path
     return written
 
 
