@@ -752,7 +752,8 @@ def evaluate(
             "--output",
             "-o",
             help="Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, "
-            ".csr.png) go beside it \\[default: the workspace's results/, else ./<graph>.results.json].",
+            ".csr.png) go beside it \\[default: the workspace's results/, else "
+            "./<graph>.results.json].",
             show_default=False,
         ),
     ] = None,
