@@ -428,7 +428,10 @@ def test_evaluate_runs_the_protocol_and_writes_its_outputs(
     assert written["rcs.png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     inferences = report.paper_inferences(results)
     assert len(inferences) == 4
-    assert inferences[1]["holds"] is None  # no LLM agent: not testable
+    assert all(set(item) == {"claim", "holds", "evidence"} for item in inferences)
+    # Camping is checked on the untrained agents (the paper's LLM agents are not reproduced).
+    assert "zero-shot agents here: random, oracle, tap" in inferences[1]["evidence"]
+    assert inferences[1]["holds"] in (True, False)
 
 
 def test_evaluate_refuses_what_it_cannot_do(small_doms: dict[str, Any]) -> None:

@@ -281,18 +281,27 @@ def paper_inferences(results: Mapping[str, Any]) -> list[dict[str, Any]]:
         }
     )
 
-    camping = []
-    for agent in agents:
+    # The paper's zero-shot agents are LLMs (not reproduced here); ours are the agents that are
+    # not trained: random, oracle, tap. The paper's evidence is the signature SR RCS > 0 with
+    # TA RCS < 0 (more objects in DOMs, less overlap with Pi*), seen for LLM in one scenario.
+    zero_shot = [a for a in agents if a in ("random", "oracle", "tap")]
+    signatures: dict[str, list[str]] = {}
+    for agent in zero_shot:
         for scenario in dynamic:
             sr, ta = _rcs(cells, agent, "SR", scenario), _rcs(cells, agent, "TA", scenario)
             if sr is not None and ta is not None and sr > 0 > ta:
-                camping.append(f"{agent}/{scenario} (SR {sr:+.1f}, TA {ta:+.1f})")
+                signatures.setdefault(agent, []).append(f"{scenario} (SR {sr:+.1f}, TA {ta:+.1f})")
+    shown = [f"{agent}: {', '.join(found)}" for agent, found in signatures.items()]
     inferences.append(
         {
-            "claim": "2) Zero-shot (LLM) methods camp: more objects in DOMs, less overlap with Pi*",
-            "holds": None,
-            "evidence": "not testable: real2sim has no LLM agent. The signature (SR RCS > 0 and "
-            "TA RCS < 0) appears for: " + (", ".join(camping) or "no agent"),
+            "claim": "2) Zero-shot methods camp: more objects in DOMs than static (SR RCS > 0) "
+            "but less overlap with Pi* (TA RCS < 0)",
+            "holds": (len(signatures) > len(zero_shot) / 2) if zero_shot and dynamic else None,
+            "evidence": (
+                f"zero-shot agents here: {', '.join(zero_shot) or 'none'} (the paper's LLM agents "
+                "are not reproduced); the signature appears for "
+                + ("; ".join(shown) if shown else "none of them")
+            ),
         }
     )
 
