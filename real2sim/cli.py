@@ -841,7 +841,8 @@ def _show_navigation_table(results: dict[str, Any]) -> None:
     params = results["params"]
     table = Table(
         title="Navigation results (%)",
-        caption=f"{len(results['graphs'])} graph(s), {params['starts']} starts x "
+        caption=f"{len(results['graphs'])} graph(s), "
+        f"{'/'.join(sorted({str(len(g['starts'])) for g in results['graphs']}))} starts x "
         f"{params['episodes']} episodes per scenario. RCS = (DOM - Static) / max(DOM, Static) "
         "x 100: 0 means the agent copes with moving objects as well as with static ones.",
     )
