@@ -272,12 +272,18 @@ def paper_inferences(results: Mapping[str, Any]) -> list[dict[str, Any]]:
         a, b = spread(tap), spread(base)
         if a is not None and b is not None:
             verdicts.append(a < b)
-            evidence.append(f"mean |RCS| (SR, TA; average column): {tap} {a:.1f} vs {base} {b:.1f}")
+            evidence.append(
+                f"{tap} {a:.1f} vs {base} {b:.1f} ({'closer to 0' if a < b else 'not closer'})"
+            )
     inferences.append(
         {
             "claim": "1) TAP improves generalisability: TAP agents' RCS is closer to 0",
             "holds": all(verdicts) if verdicts else None,
-            "evidence": "; ".join(evidence) or "needs tap-ppo with ppo, or tap with oracle",
+            "evidence": (
+                "mean |RCS| of SR and TA, average column: " + "; ".join(evidence)
+                if evidence
+                else "needs tap-ppo with ppo, or tap with oracle"
+            ),
         }
     )
 
