@@ -133,7 +133,8 @@ def rcs_figure(results: Mapping[str, Any]) -> Figure:
         ax.axhline(0.0, color="black", linewidth=0.8)
         ax.set_ylabel(f"RCS of {metric} (%)")
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(ncols=len(columns), fontsize="small", loc="upper right")
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, ncols=len(columns), fontsize="small", loc="outside lower center")
     axes[1].set_xticks(range(len(agents)), agents)
     figure.suptitle("Relative change in success, static -> DOM (0 is best)")
     return figure
