@@ -698,7 +698,7 @@ def evaluate(
             "-a",
             help="Comma-separated: random, oracle (greedy, knows every position), tap "
             "(transit-aware heuristic), ppo (MaskablePPO, distance reward), tap-ppo "
-            "(interception + finding rewards).",
+            "(interception + finding rewards); your own as module:Class or file.py:Class.",
         ),
     ] = "random,oracle,tap,ppo,tap-ppo",
     starts: Annotated[int, typer.Option("--starts", "-r", help="|r|: start nodes per graph.")] = 10,
@@ -767,10 +767,13 @@ def evaluate(
     from real2sim.console import ImageProgress
     from real2sim.evaluate import protocol
     from real2sim.evaluate import stage as evaluation
+    from real2sim.evaluate.agents import Agent, load_user_agent
 
-    names = tuple(filter(None, (name.strip().lower() for name in agents.split(","))))
+    chosen: list[str | Agent] = []
+    for spec in filter(None, (name.strip() for name in agents.split(","))):
+        chosen.append(load_user_agent(spec, seed) if ":" in spec else spec.lower())
     config = protocol.EvaluationConfig(
-        agents=names,
+        agents=tuple(chosen),
         starts=starts,
         episodes=episodes,
         seed=seed,

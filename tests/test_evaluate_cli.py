@@ -237,3 +237,44 @@ def _scene_graph(source: Path, folder: Path) -> Path:
         graph=document["graph"],
     )
     return documents.write_document(graph, folder / "graph.scene-graph.json")
+
+
+USER_AGENT = '''
+from real2sim.evaluate import Agent
+
+
+class GoFirst(Agent):
+    """Always the first allowed move: a user's own agent, loaded from a file."""
+
+    name = "go-first"
+
+    def __init__(self, seed=0):
+        self.seed = seed
+
+    def act(self, observation):
+        return observation.moves[0]
+
+
+def broken():
+    raise RuntimeError("no model here")
+'''
+
+
+def test_a_users_own_agent_from_a_file(scan_doms: dict[str, Path], tmp_path: Path) -> None:
+    agent_file = tmp_path / "my_agent.py"
+    agent_file.write_text(USER_AGENT)
+    out = tmp_path / "mine.results.json"
+    summary = evaluate_json(
+        scan_doms["routine"], "-a", f"oracle,{agent_file}:GoFirst", "-r", "2", "-E", "2", "-o", out
+    )
+    results = documents.read_document(Path(summary["output"]), expected="results")
+    assert results["params"]["agents"] == ["oracle", "go-first"]
+    assert {r["agent"] for r in results["records"]} == {"oracle", "go-first"}
+    for spec, message in (
+        (f"{agent_file}:broken", "broken() failed (RuntimeError: no model here)"),
+        (f"{agent_file}:Missing", "has no class or function 'Missing'"),
+        (f"{tmp_path / 'nope.py'}:X", "is not a file"),
+        ("no_such_module_here:X", "importing no_such_module_here failed"),
+    ):
+        result = invoke("evaluate", scan_doms["routine"], "-a", spec, "-o", out)
+        assert result.exit_code == 1 and message in result.stderr, result.stderr
