@@ -448,19 +448,22 @@ def log(
     found = workspaces.discover(workspace)
     revisions = found.revisions()
     doms = found.index["doms"]
+    results = _evaluation_results(found.results_dir)
     if as_json:
         _print_json(
             {
                 "workspace": str(found.root),
                 "revisions": [r.__dict__ for r in revisions],
                 "doms": doms,
+                "results": results,
             }
         )
         return
     table = Table(title=f"revisions in {found.root}")
     for column in ("revision", "stage", "parent", "file"):
         table.add_column(column)
-    head = revisions[-1].id if revisions else None
+    current = found.head()
+    head = current.id if current is not None else None
     for revision in revisions:
         marker = " (head)" if revision.id == head else ""
         table.add_row(revision.id + marker, revision.stage, revision.parent or "-", revision.file)
@@ -472,6 +475,36 @@ def log(
         for entry in doms:
             dom_table.add_row(entry["file"], entry["scenario"], entry["revision"])
         console.print(dom_table)
+    if results:
+        results_table = Table(title="evaluations (real2sim evaluate)")
+        for column in ("file", "agents", "scenarios", "starts x episodes"):
+            results_table.add_column(column)
+        for entry in results:
+            results_table.add_row(
+                entry["file"],
+                ", ".join(entry["agents"]),
+                ", ".join(entry["scenarios"]),
+                entry["size"],
+            )
+        console.print(results_table)
+
+
+def _evaluation_results(folder: Path) -> list[dict[str, Any]]:
+    """What each results file in ``folder`` evaluated; unreadable files are listed as such."""
+    entries: list[dict[str, Any]] = []
+    for path in sorted(folder.glob("*.results.json")) if folder.is_dir() else []:
+        entry: dict[str, Any] = {"file": f"results/{path.name}", "agents": [], "scenarios": []}
+        try:
+            params = json.loads(path.read_text(encoding="utf-8"))["params"]
+            entry.update(
+                agents=[str(a) for a in params["agents"]],
+                scenarios=[str(s) for s in params["scenarios"]],
+                size=f"{params['starts']} x {params['episodes']}",
+            )
+        except (OSError, ValueError, KeyError, TypeError):
+            entry["size"] = "unreadable"
+        entries.append(entry)
+    return entries
 
 
 @app.command(rich_help_panel="Pipeline")

@@ -83,6 +83,11 @@ def test_evaluate_after_the_three_commands_uses_the_workspace(
     assert "timing" not in results
     assert all("seconds" not in entry and "reused" not in entry for entry in results["training"])
 
+    logged = invoke("log", "--json")
+    assert_ok(logged)
+    (listed,) = json.loads(logged.stdout)["results"]
+    assert listed["file"] == f"results/{output.name}" and listed["size"] == "2 x 2"
+
     before = output.read_bytes()
     again = evaluate_json(*options, "--train-steps", "256")
     assert [t["reused"] for t in again["training"]] == [True] * 4
