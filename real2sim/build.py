@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from real2sim import documents
-from real2sim.errors import InputError, Real2SimError
+from real2sim.errors import InputError, Real2SimError, StageUnavailable
 from real2sim.workspace import Revision, Workspace, default_root, stage_key
 
 OBJECTS_DIRNAME = "objects"
@@ -24,10 +24,6 @@ OBJECTS_DIRNAME = "objects"
 Progress = Callable[[int, int], None]
 ProgressFor = Callable[[str], Progress]
 """Gives the progress callback of a named stage (the CLI: one rich bar per stage)."""
-
-
-class StageUnavailable(Real2SimError):
-    """A stage that cannot run here was required (--require-tags without a model)."""
 
 
 @dataclass

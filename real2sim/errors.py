@@ -1,4 +1,7 @@
-"""The one exception family of real2sim: each message says what went wrong, where, what to do."""
+"""The one exception family of real2sim: each message says what went wrong, where, what to do.
+
+Library code raises these; only the CLI turns them into one red line and an exit status.
+"""
 
 from __future__ import annotations
 
@@ -17,3 +20,24 @@ class GraphError(Real2SimError):
 
 class InputError(Real2SimError):
     """A command-line value, habits file or other user input that is not valid."""
+
+
+class WorkspaceError(Real2SimError):
+    """No workspace where one is needed, or an index that cannot be used."""
+
+
+class PoseError(Real2SimError):
+    """Pose recovery could not produce a model; ``build`` goes on without poses unless
+    ``--require-poses``."""
+
+
+class ModelUnavailable(Real2SimError):
+    """The detection model cannot be found, downloaded or loaded."""
+
+
+class StageUnavailable(Real2SimError):
+    """A stage that cannot run here was required (--require-tags without a model)."""
+
+
+class AgentError(Real2SimError):
+    """An agent that broke the rules (a move to a node that is not a neighbour, say)."""

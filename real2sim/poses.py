@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, Literal, cast, get_args
 
 from real2sim import documents
-from real2sim.errors import InputError, Real2SimError
+from real2sim.errors import InputError, PoseError, Real2SimError
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -92,11 +92,6 @@ WHAT_TO_TRY = (
     "Try --matcher exhaustive, take more photos with smaller steps between them, or change "
     "--max-image-size (smaller can help blurry or noisy photos, larger helps fine texture)."
 )
-
-
-class PoseError(Real2SimError):
-    """Pose recovery could not produce a model; ``build`` goes on without poses unless
-    ``--require-poses``."""
 
 
 @dataclass(frozen=True)

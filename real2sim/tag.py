@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
-from real2sim.errors import InputError, Real2SimError
+from real2sim.errors import InputError, ModelUnavailable
 from real2sim.rooms import COCO_ROOM_EVIDENCE, ROOMS, room_scores
 
 if TYPE_CHECKING:
@@ -90,10 +90,6 @@ _FORMAT_SUFFIXES: tuple[tuple[str, str], ...] = (
 
 # Tasks whose results carry boxes (Results.boxes); classification and OBB models do not.
 _BOX_TASKS = frozenset({"detect", "segment", "pose"})
-
-
-class ModelUnavailable(Real2SimError):
-    """The detection model cannot be found, downloaded or loaded."""
 
 
 @dataclass(frozen=True)

@@ -31,15 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from real2sim import documents
-from real2sim.errors import InputError, Real2SimError
+from real2sim.errors import InputError, WorkspaceError
 
 WORKSPACE_DIRNAME = ".real2sim"
 INDEX_NAME = "workspace.json"
 ENVIRONMENT_VARIABLE = "REAL2SIM_WORKSPACE"
-
-
-class WorkspaceError(Real2SimError):
-    """No workspace where one is needed, or an index that cannot be used."""
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
-from real2sim.errors import InputError, Real2SimError
+from real2sim.errors import AgentError, InputError
 from real2sim.evaluate.task import DomView, Episode
 
 if TYPE_CHECKING:
@@ -34,10 +34,6 @@ if TYPE_CHECKING:
 
 BUILTIN_AGENTS: tuple[str, ...] = ("random", "oracle", "tap", "ppo", "tap-ppo")
 LEARNED_AGENTS: tuple[str, ...] = ("ppo", "tap-ppo")
-
-
-class AgentError(Real2SimError):
-    """An agent that broke the rules (a move to a node that is not a neighbour, say)."""
 
 
 @dataclass(frozen=True)

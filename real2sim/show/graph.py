@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO, NamedTuple, cast
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from real2sim import documents
 from real2sim.errors import DocumentError, InputError
 from real2sim.rooms import ROOMS
+from real2sim.show.save import DPI, FIGURE_SIZE, image_format_of, save_figure
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -24,8 +25,6 @@ if TYPE_CHECKING:
 # Node id -> (horizontal, vertical, height) in drawing coordinates.
 Positions = dict[str, tuple[float, float, float]]
 
-# Image formats ``draw`` writes, by file suffix.
-IMAGE_FORMATS: dict[str, str] = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
 
 # One colour per room, in ROOMS order; colour-blind-friendly Tableau hues, none of them grey so
 # that grey can mean "no room".
@@ -61,8 +60,6 @@ UP_AXIS_PLANES: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
 }
 _AXIS_NAMES = "xyz"
 
-DPI = 150
-FIGURE_SIZE = (10.0, 7.5)  # inches
 
 # Object labels: at most this many names, then "+N".
 LABEL_NAMES = 2
@@ -78,12 +75,7 @@ def draw(document: Mapping[str, Any], output: Path, *, episode: int = 1, timeste
     ``output`` atomically (.png, .svg or .pdf) and returns it.
     """
     output = Path(output)
-    image_format = IMAGE_FORMATS.get(output.suffix.lower())
-    if image_format is None:
-        raise InputError(
-            f"{output}: cannot write a {output.suffix or 'suffix-less'!r} image; "
-            f"name the output with one of {', '.join(IMAGE_FORMATS)}."
-        )
+    image_format = image_format_of(output)
     if "graph" not in document:
         raise InputError(
             f"a {document.get('format')} document has no graph to draw; show draws scene-graph "
@@ -117,22 +109,7 @@ def draw(document: Mapping[str, Any], output: Path, *, episode: int = 1, timeste
     _legend(axes, graph, is_dom)
     axes.set_title(_title(document, graph, episode, timestep), fontsize=11, loc="left")
 
-    # Dates off, fixed SVG ids: the same drawing gives byte-identical files.
-    metadata = {"png": {}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}[image_format]
-    import matplotlib
-
-    with (
-        matplotlib.rc_context({"svg.hashsalt": "real2sim"}),
-        documents.atomic_writer(output, "wb") as handle,
-    ):
-        figure.savefig(
-            cast("BinaryIO", handle),
-            format=image_format,
-            dpi=DPI,
-            bbox_inches="tight",
-            metadata=metadata,
-        )
-    return output
+    return save_figure(figure, output, image_format)
 
 
 # --------------------------------------------------------------------------- data
