@@ -41,3 +41,16 @@ class StageUnavailable(Real2SimError):
 
 class AgentError(Real2SimError):
     """An agent that broke the rules (a move to a node that is not a neighbour, say)."""
+
+
+class StageNotRun(Real2SimError):
+    """A stage that cannot run here and is not required: the pipeline goes on without it.
+
+    ``status`` is "skipped" (nothing to run with: no detector weights) or "failed" (tried:
+    no pose model); the message is the warning the user sees.
+    """
+
+    def __init__(self, message: str, status: str, detail: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.detail = detail

@@ -36,6 +36,8 @@ from real2sim.errors import InputError, WorkspaceError
 WORKSPACE_DIRNAME = ".real2sim"
 INDEX_NAME = "workspace.json"
 ENVIRONMENT_VARIABLE = "REAL2SIM_WORKSPACE"
+OBJECTS_DIRNAME = "objects"
+"""Folder (in the workspace or the photo folder) of object cutouts: objects/<name>/*.png."""
 
 
 @dataclass(frozen=True)
@@ -54,10 +56,13 @@ class Revision:
 class Workspace:
     """A workspace folder and its index."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, photos: Path | None = None) -> None:
         self.root = root
         self.index_path = root / INDEX_NAME
         self._index: dict[str, Any] | None = None
+        self._new_for = photos
+        """The photos a workspace that does not exist yet is for: its index is made on the
+        first write (a stage's first output), never before."""
 
     # ----------------------------------------------------------------- locations
 
@@ -105,7 +110,7 @@ class Workspace:
 
         A workspace made for other photos is refused, so two captures never mix.
         """
-        workspace = cls(root)
+        workspace = cls(root, photos)
         if workspace.index_path.exists():
             recorded = workspace.photos
             if recorded is not None and recorded.resolve() != photos.resolve():
@@ -138,6 +143,7 @@ class Workspace:
             head=None,
             revisions=[],
             doms=[],
+            outputs=[],
         )
         self.save()
 
@@ -167,7 +173,11 @@ class Workspace:
     @property
     def index(self) -> dict[str, Any]:
         if self._index is None:
-            self._index = documents.read_document(self.index_path, expected="workspace")
+            if not self.index_path.exists() and self._new_for is not None:
+                self.ensure(self._new_for)
+            else:
+                self._index = documents.read_document(self.index_path, expected="workspace")
+        assert self._index is not None
         return self._index
 
     def save(self) -> None:
@@ -289,6 +299,111 @@ class Workspace:
         self.index["doms"] = [e for e in self.index["doms"] if e["file"] != entry["file"]]
         self.index["doms"].append(entry)
         self.save()
+
+    # ----------------------------------------------------------------- every output
+
+    def revision_by_id(self, revision_id: str) -> Revision | None:
+        return next((r for r in self.revisions() if r.id == revision_id), None)
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every recorded stage run, oldest first: stage, key, parent, the revision it made,
+        its files (kind, path, sha256), figures and warnings."""
+        if not self.exists and self._index is None:
+            return []
+        return list(self.index.get("outputs", []))
+
+    def find_run(self, stage: str, key: str) -> dict[str, Any] | None:
+        """The newest run of ``stage`` with exactly ``key`` whose files are all intact."""
+        for run in reversed(self.runs()):
+            if run["stage"] == stage and run["key"] == key and self._intact(run):
+                return run
+        return None
+
+    def _intact(self, run: Mapping[str, Any]) -> bool:
+        for entry in run["files"]:
+            path = self.root / entry["file"]
+            if not path.is_file() or documents.sha256_file(path) != entry["sha256"]:
+                return False
+        return True
+
+    def record_run(
+        self,
+        *,
+        stage: str,
+        key: str,
+        parent: str | None,
+        revision: str | None,
+        files: Mapping[str, Path],
+        figures: Mapping[str, Any],
+        warnings: list[str],
+        output: str | None,
+    ) -> None:
+        """Register one stage run and every file it wrote (written before: a kill between the
+        two leaves an orphan file that the next run rewrites, never an entry without a file)."""
+        entry = {
+            "stage": stage,
+            "key": key,
+            "parent": parent,
+            "revision": revision,
+            "output": output,
+            "files": [
+                {"kind": kind, "file": self.relative(path), "sha256": documents.sha256_file(path)}
+                for kind, path in files.items()
+            ],
+            "figures": {k: v for k, v in figures.items() if k != "warnings"},
+            "warnings": list(warnings),
+        }
+        runs = self.index.setdefault("outputs", [])
+        runs[:] = [r for r in runs if not (r["stage"] == stage and r["key"] == key)]
+        runs.append(entry)
+        self.save()
+
+    def output_of(self, revision: Revision, kind: str) -> Path | None:
+        """The ``kind`` document (detections, poses, ...) recorded with the run that made
+        ``revision``, if any."""
+        for run in reversed(self.runs()):
+            if run.get("revision") == revision.id:
+                for entry in run["files"]:
+                    if entry["kind"] == kind:
+                        return self.root / entry["file"]
+        return None
+
+    def output_in_chain(self, revision: Revision, kind: str) -> Path | None:
+        """The ``kind`` document of the newest revision at or above ``revision``."""
+        current: Revision | None = revision
+        while current is not None:
+            found = self.output_of(current, kind)
+            if found is not None:
+                return found
+            current = self.revision_by_id(current.parent) if current.parent else None
+        return None
+
+    def outputs_of_kind(self, kind: str) -> list[dict[str, Any]]:
+        """Every recorded file of ``kind``, oldest first, each with its run's stage and key."""
+        found = []
+        for run in self.runs():
+            for entry in run["files"]:
+                if entry["kind"] == kind:
+                    found.append({**entry, "stage": run["stage"], "key": run["key"], "run": run})
+        return found
+
+    def output_path(
+        self,
+        kind: str,
+        key: str,
+        document: Mapping[str, Any] | None = None,
+        parent: Revision | None = None,
+    ) -> Path:
+        """Where a stage's ``kind`` document goes in the workspace."""
+        if kind == "capture":
+            return self.capture_path
+        if kind == "dom":
+            assert document is not None and parent is not None
+            return self.dom_path(str(document["params"]["scenario"]), parent, key)
+        folder = {"poses": "poses", "detections": "detections", "results": "results"}.get(
+            kind, kind
+        )
+        return self.root / folder / f"{key[:16]}.{kind}.json"
 
 
 def stage_key(stage: str, params: Mapping[str, Any], inputs: Mapping[str, str]) -> str:

@@ -20,6 +20,7 @@ import pytest
 from real2sim import documents, ingest, tag
 from real2sim.errors import DocumentError, InputError
 from real2sim.rooms import COCO_ROOM_EVIDENCE, ROOMS
+from real2sim.tag import detector
 
 # desk_0: frames 0-4, desk_1: 5-8, desk_2: 9-12, desk_3: 13-16 (the teddy bear's corner).
 SPLIT = {
@@ -171,7 +172,7 @@ def test_a_rerun_tags_nothing_loads_no_model_and_gives_the_same_bytes(
     def no_loading(*args: Any, **kwargs: Any) -> None:
         raise AssertionError("the model was loaded although every image is cached")
 
-    monkeypatch.setattr(tag, "_Detector", no_loading)
+    monkeypatch.setattr(detector, "_Detector", no_loading)
     start = time.perf_counter()
     again = tag.run(config, office["graph"], office["images"], office["cache"])
     assert time.perf_counter() - start < 2.0

@@ -1,0 +1,44 @@
+"""How ingestion spells and orders names: natural sort, node ids, file names, plurals."""
+
+from __future__ import annotations
+
+import os
+import re
+import unicodedata
+from typing import Any
+
+
+def natural_key(text: str) -> tuple[Any, ...]:
+    """Sort key that puts "node_2" before "node_10"; the text itself breaks ties."""
+    parts = re.split(r"([0-9]+)", text)
+    # Splitting on one group alternates text and digits, so equal positions hold equal types.
+    return (tuple(int(part) if i % 2 else part for i, part in enumerate(parts)), text)
+
+
+def path_key(path: str) -> tuple[Any, ...]:
+    return tuple(natural_key(part) for part in path.split("/"))
+
+
+def node_id_of(name: str) -> str:
+    # macOS spells names decomposed (NFD); node ids are labels, so one spelling everywhere.
+    return unicodedata.normalize("NFC", name)
+
+
+def is_utf8(name: str) -> bool:
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:  # undecodable bytes in a file name (surrogate escapes)
+        return False
+    return True
+
+
+def printable(name: str) -> str:
+    return os.fsencode(name).decode("utf-8", "replace")
+
+
+def plural(count: int, word: str) -> str:
+    return f"{count} {word}" if count == 1 else f"{count} {word}s"
+
+
+def inside(path: str, folder: str) -> bool:
+    return os.path.commonpath([path, folder]) == folder
