@@ -19,6 +19,9 @@ class Verbosity:
 verbosity = Verbosity()
 console = Console(stderr=True, highlight=False)
 
+Progress = Callable[[int, int], None]
+"""A stage's progress callback: ``progress(done, total)`` after each image or item."""
+
 
 def info(message: str) -> None:
     if verbosity.level >= 0:
@@ -86,7 +89,7 @@ class ImageProgress:
             self._task = self._progress.add_task(text, total=None)
         self._progress.update(self._task, description=text, completed=0, total=None)
 
-    def stage(self, description: str) -> Callable[[int, int], None]:
+    def stage(self, description: str) -> Progress:
         """A callback that drives a bar of its own, for one stage of a longer run."""
         task = self._progress.add_task(description, total=None)
 

@@ -20,6 +20,7 @@ object does not change the others, and per-object scenarios mix freely.
 from __future__ import annotations
 
 import random
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -49,6 +50,10 @@ _SCENARIO_ALIASES = {
 
 # Timesteps an object stays at a destination (the supplement: "either 2 or 3 timesteps").
 STAY_CHOICES: tuple[int, ...] = (2, 3)
+
+# Characters a default DOM file name keeps from the graph's name. Not imaging.slug: its ASCII-only
+# class would rename graphs with non-ASCII names ("Küche") and so change existing DOMs' names.
+_UNSAFE_IN_FILE_NAMES = re.compile(r"[^\w.-]+")
 
 
 @dataclass(frozen=True)
@@ -449,6 +454,39 @@ def run(
         skipped=tuple(skipped),
         warnings=tuple(warnings),
     )
+
+
+def file_argument(argument: str | None) -> Path | None:
+    """The document file a GRAPH (or FILE) argument names, or None when it names a workspace
+    revision ("head", "r0002"): an existing path, or any name ending in .json, so that a
+    mistyped file is reported as a missing file rather than as an unknown revision."""
+    if argument is not None and (Path(argument).exists() or argument.endswith(".json")):
+        return Path(argument)
+    return None
+
+
+def default_output(source: Mapping[str, Any], path: Path, scenario: str) -> Path:
+    """``./<graph name>.<scenario>.dom.json``: where a DOM made from the file ``path`` goes when
+    no output is given (the graph's name, else the file's first dotted part)."""
+    name = str(source["graph"]["graph"].get("name") or path.name.split(".")[0])
+    safe_name = _UNSAFE_IN_FILE_NAMES.sub("_", name).strip("._") or "graph"
+    return Path(f"{safe_name}.{scenario}.dom.json")
+
+
+def run_file(
+    config: DomifyConfig,
+    path: Path,
+    output: Path | None = None,
+    extra_inputs: Iterable[Mapping[str, Any]] = (),
+) -> tuple[Path, DomResult]:
+    """Domify the scene graph (or DOM) in the file ``path`` and write the DOM to ``output``
+    (default :func:`default_output`); returns the file written and the result."""
+    source = documents.read_document(path, expected=("scene-graph", "dom"))
+    inputs = [documents.file_input(path, documents.kind_of(source)), *extra_inputs]
+    result = run(config, source, inputs)
+    target = output or default_output(source, path, result.document["params"]["scenario"])
+    documents.write_document(result.document, target)
+    return target, result
 
 
 def timeline(document: Mapping[str, Any], episode_index: int) -> dict[str, dict[str, list[str]]]:

@@ -4,6 +4,8 @@
 - ``graphml``: the graph for Gephi, yEd, igraph; list attributes become JSON strings and
   ``position`` becomes ``x``, ``y``, ``z``, since GraphML holds only scalars.
 - ``node-link``: the bare networkx node-link data (``edges="edges"``), no real2sim header.
+- ``transforms`` and ``ply``: a workspace's recovered poses as a nerfstudio/instant-ngp
+  ``transforms.json`` (with ``points.ply`` beside it), or the points alone as PLY.
 """
 
 from __future__ import annotations
@@ -11,15 +13,19 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from real2sim import documents
 from real2sim.domify import timeline
 from real2sim.errors import InputError
 
+if TYPE_CHECKING:
+    from real2sim.workspace import Workspace
+
 ExportFormat = Literal["paper", "graphml", "node-link"]
 EXPORT_FORMATS: tuple[str, ...] = get_args(ExportFormat)
 SUFFIXES = {"paper": ".timeline.json", "graphml": ".graphml", "node-link": ".node-link.json"}
+POSE_FORMATS: tuple[str, ...] = ("transforms", "ply")
 
 
 def paper_timeline(
@@ -99,3 +105,20 @@ def run(
     with documents.atomic_writer(output, "wb") as handle:
         nx.write_graphml(_graphml_safe(graph), handle)
     return output
+
+
+def run_poses(
+    workspace: Workspace, poses_path: Path, export_format: str, output: Path | None = None
+) -> Path:
+    """Export the poses document ``poses_path`` of ``workspace`` as one of
+    :data:`POSE_FORMATS` (default output ./transforms.json or ./points.ply); returns the file
+    written."""
+    from real2sim import poses
+
+    document = documents.read_document(poses_path, expected="poses")
+    model_dir = workspace.root / "colmap" / document["model"]["path"]
+    if export_format == "ply":
+        return poses.write_ply(model_dir, output or Path("points.ply"), document["position_frame"])
+    target = output or Path("transforms.json")
+    ply = poses.write_ply(model_dir, target.with_name("points.ply"), document["position_frame"])
+    return poses.write_transforms(document, target, workspace.images_dir, ply=ply)

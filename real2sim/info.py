@@ -2,6 +2,8 @@
 
 :func:`summarise` is pure (document in, plain dict out, deterministic) so that ``--json`` and
 tests see exactly what the tables show; :func:`render` only draws an existing summary.
+:func:`evaluation_results` summarises a folder of results files the same way, for
+``real2sim log``.
 
 How a DOM's objects move is measured per object and averaged over episodes:
 
@@ -25,6 +27,7 @@ import json
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
@@ -272,12 +275,32 @@ def position_entropy(paths: Sequence[Sequence[str]]) -> float:
     return max(total / len(columns), 0.0)
 
 
+def evaluation_results(folder: Path) -> list[dict[str, Any]]:
+    """What each ``*.results.json`` in ``folder`` evaluated (file, agents, scenarios, size
+    "starts x episodes"); unreadable files are listed with size "unreadable"."""
+    entries: list[dict[str, Any]] = []
+    for path in sorted(folder.glob("*.results.json")) if folder.is_dir() else []:
+        entry: dict[str, Any] = {"file": f"results/{path.name}", "agents": [], "scenarios": []}
+        try:
+            params = json.loads(path.read_text(encoding="utf-8"))["params"]
+            entry.update(
+                agents=[str(a) for a in params["agents"]],
+                scenarios=[str(s) for s in params["scenarios"]],
+                size=f"{params['starts']} x {params['episodes']}",
+            )
+        except (OSError, ValueError, KeyError, TypeError):
+            entry["size"] = "unreadable"
+        entries.append(entry)
+    return entries
+
+
 # --------------------------------------------------------------------------- rendering
 
 
 def render(summary: Mapping[str, Any], console: Console) -> None:
     """Print ``summary`` (from :func:`summarise`) as rich tables that fit 80 columns."""
     from rich import box
+    from rich.markup import escape
     from rich.table import Table
 
     console.print(_header_table(summary))
@@ -298,6 +321,24 @@ def render(summary: Mapping[str, Any], console: Console) -> None:
     dom = summary.get("dom")
     if dom:
         _render_dom(dom, graph or {}, console)
+    for message in summary_warnings(summary):
+        console.print(f"[yellow]warning:[/] {escape(message)}")
+
+
+def summary_warnings(summary: Mapping[str, Any]) -> list[str]:
+    """What is wrong with the summarised document: a DOM's own warnings, and its paths'
+    jumps between nodes that are not adjacent."""
+    dom = summary.get("dom")
+    if not dom:
+        return []
+    warnings = list(dom.get("warnings") or ())
+    if dom.get("jumps"):
+        warnings.insert(
+            0,
+            f"{dom['jumps']} moves are between nodes that are not adjacent; their distance is "
+            "not counted. Re-run domify on this graph to get walkable paths.",
+        )
+    return warnings
 
 
 def _key_values(title: str, rows: Sequence[tuple[str, str]]) -> Any:
@@ -458,10 +499,3 @@ def _render_dom(dom: Mapping[str, Any], graph: Mapping[str, Any], console: Conso
         f"timesteps; 0 = the same every episode, {_number(dom['max_entropy'])} = the most "
         "these episodes allow.[/]"
     )
-    if dom.get("jumps"):
-        console.print(
-            f"[yellow]warning:[/] {dom['jumps']} moves are between nodes that are not adjacent; "
-            "their distance is not counted. Re-run domify on this graph to get walkable paths."
-        )
-    for message in dom.get("warnings") or ():
-        console.print(f"[yellow]warning:[/] {escape(message)}")

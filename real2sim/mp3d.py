@@ -267,3 +267,33 @@ def run(config: ImportConfig) -> list[ImportedScan]:
     if duplicates:
         raise InputError(f"scans given more than once: {', '.join(sorted(duplicates))}.")
     return scans
+
+
+def write_scans(scans: Sequence[ImportedScan], output: Path) -> list[dict[str, Any]]:
+    """Write each scan's scene graph into the folder ``output`` as ``<scan>.scene-graph.json``
+    (or, for a single scan, to the ``.json`` file ``output``); one summary row per scan."""
+    single_file = len(scans) == 1 and output.suffix == ".json"
+    if len(scans) > 1 and output.suffix == ".json":
+        raise InputError(
+            f"-o {output}: {len(scans)} scans need an output folder, not a .json file."
+        )
+    rows = []
+    for scan in scans:
+        target = output if single_file else output / f"{scan.scan}.scene-graph.json"
+        documents.write_document(scan.document, target)
+        rows.append(scan_summary(scan, target))
+    return rows
+
+
+def scan_summary(scan: ImportedScan, written: Path) -> dict[str, Any]:
+    """scan, nodes, edges, nodes_with_room, regions (distinct region labels) and file."""
+    nodes = scan.document["graph"]["nodes"]
+    region_ids = {node["region"]["index"] for node in nodes if node.get("region")} - {None}
+    return {
+        "scan": scan.scan,
+        "nodes": len(nodes),
+        "edges": len(scan.document["graph"]["edges"]),
+        "nodes_with_room": sum(1 for node in nodes if node["room"]),
+        "regions": len(region_ids),
+        "file": str(written),
+    }

@@ -1,0 +1,133 @@
+"""The ``evaluate`` command: agents on DOMs, scored against the exact optimum."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from real2sim.cli.app import command
+from real2sim.cli.options import JsonOption, WorkspaceOption, comma_list
+from real2sim.cli.output import (
+    evaluation_summary,
+    navigation_table,
+    print_evaluation_json,
+    print_warnings,
+)
+from real2sim.console import detail
+
+
+@command("Pipeline")
+def evaluate(
+    doms: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="DOM files or folders of *.dom.json, one per scenario and graph (several graphs "
+            "are pooled) \\[default: the workspace's newest DOMs].",
+            show_default=False,
+        ),
+    ] = None,
+    agents: Annotated[
+        str,
+        typer.Option(
+            "--agents",
+            "-a",
+            help="Comma-separated: random, oracle (greedy, knows every position), tap "
+            "(transit-aware heuristic), ppo (MaskablePPO, distance reward), tap-ppo "
+            "(interception + finding rewards); your own as module:Class or file.py:Class.",
+        ),
+    ] = "random,oracle,tap,ppo,tap-ppo",
+    starts: Annotated[int, typer.Option("--starts", "-r", help="|r|: start nodes per graph.")] = 10,
+    episodes: Annotated[
+        int, typer.Option("--episodes", "-E", help="E: episodes per start (the DOMs' first E).")
+    ] = 20,
+    scenarios: Annotated[
+        str | None,
+        typer.Option(
+            "--scenarios",
+            help="Dynamic scenarios to run, e.g. random,semi-routine,routine; those not given "
+            "as DOMs are made with domify from a given one \\[default: the DOMs' scenarios]. "
+            "The static baseline always runs.",
+            show_default=False,
+        ),
+    ] = None,
+    no_stay: Annotated[
+        bool, typer.Option("--no-stay", help="Every move goes to a neighbour (no staying).")
+    ] = False,
+    train_steps: Annotated[
+        int, typer.Option("--train-steps", help="MaskablePPO steps per learned agent and DOM.")
+    ] = 50_000,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed of the start nodes, the random agents and training.")
+    ] = 0,
+    sample_policies: Annotated[
+        bool,
+        typer.Option(
+            "--sample-policies",
+            help="Learned agents draw each move from the policy (seeded) instead of taking the "
+            "most probable one.",
+        ),
+    ] = False,
+    policies: Annotated[
+        Path | None,
+        typer.Option(
+            "--policies",
+            help="Where trained policies are kept and reused \\[default: the workspace's "
+            "policies/, else policies/ beside the results].",
+            show_default=False,
+        ),
+    ] = None,
+    trajectories: Annotated[
+        bool,
+        typer.Option("--trajectories", help="Store every trajectory and an aligned optimal one."),
+    ] = False,
+    threads: Annotated[int, typer.Option("--threads", help="torch threads for the policies.")] = 1,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output",
+            "-o",
+            help="Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, "
+            ".csr.png) go beside it \\[default: the workspace's results/, else "
+            "./<graph>.results.json].",
+            show_default=False,
+        ),
+    ] = None,
+    workspace: WorkspaceOption = None,
+    as_json: JsonOption = False,
+) -> None:
+    """Run agents on DOMs and score them against the exact optimum: SR, TA and RCS in the layout
+    of the paper's Table of navigation results (static baseline + each transit scenario)."""
+    from real2sim.console import ImageProgress
+    from real2sim.evaluate import protocol
+    from real2sim.evaluate import stage as evaluation
+    from real2sim.evaluate.agents import Agent, load_user_agent
+
+    chosen: list[str | Agent] = [
+        load_user_agent(spec, seed) if ":" in spec else spec.lower()
+        for spec in comma_list(agents) or ()
+    ]
+    config = protocol.EvaluationConfig(
+        agents=tuple(chosen),
+        starts=starts,
+        episodes=episodes,
+        seed=seed,
+        scenarios=comma_list(scenarios),
+        no_stay=no_stay,
+        train_steps=train_steps,
+        policy_dir=policies,
+        keep_trajectories=trajectories,
+        threads=threads,
+        sample_policies=sample_policies,
+    )
+    sources = evaluation.load(doms or [], workspace)
+    with ImageProgress("agent episodes") as bar:
+        outcome = evaluation.run(
+            config, sources, output, progress=bar, log=detail, training_progress=bar.stage
+        )
+    print_warnings(outcome.results["warnings"])
+    navigation_table(outcome.results)
+    evaluation_summary(outcome)
+    if as_json:
+        print_evaluation_json(sources.workspace.root if sources.workspace else None, outcome)
