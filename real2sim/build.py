@@ -1,46 +1,40 @@
-"""The stages run inside a workspace, and ``build``, which chains them exactly as the CLI does.
+"""The stages inside a workspace: what each command runs, and ``build``, a loop over them.
 
-Each ``*_stage`` function is what the single command calls (``real2sim ingest``, ``domify``,
-...); ``run`` calls the same functions in order. A stage whose inputs and parameters did not
-change finds its earlier result by key and does no work.
+Each function below finds a stage's inputs in the workspace (the head revision, the documents
+recorded with it), then hands the stage and its full ``Config`` to :func:`pipeline.run_stage`,
+which keys, skips, runs and records. ``real2sim tag`` and ``build`` call the same
+:func:`tag_revision`, so a build and the single commands are one code path.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from real2sim import documents
-from real2sim.errors import InputError, Real2SimError, StageUnavailable
-from real2sim.workspace import Revision, Workspace, default_root, stage_key
+from real2sim import pipeline
+from real2sim.errors import InputError, PoseError, Real2SimError
+from real2sim.pipeline import Input, Progress, StageReport, StageResult, Status
+from real2sim.workspace import OBJECTS_DIRNAME, Revision, Workspace, default_root
 
-OBJECTS_DIRNAME = "objects"
-"""Folder (in the workspace or the photo folder) of object cutouts: objects/<name>/*.png."""
+if TYPE_CHECKING:
+    from real2sim.composite import CompositeConfig
+    from real2sim.domify import DomifyConfig
+    from real2sim.poses import PosesConfig
+    from real2sim.tag import TagConfig
 
-Progress = Callable[[int, int], None]
 ProgressFor = Callable[[str], Progress]
 """Gives the progress callback of a named stage (the CLI: one rich bar per stage)."""
 
-
-@dataclass
-class StageReport:
-    """What one stage did, for the summary table and ``--json``."""
-
-    stage: str
-    status: str
-    """"done", "unchanged", "skipped" or "not available"."""
-    detail: str = ""
-    figures: dict[str, Any] = field(default_factory=dict)
-    output: str | None = None
+__all__ = ["OBJECTS_DIRNAME", "BuildConfig", "StageReport", "Status", "run"]
 
 
 @dataclass(frozen=True)
 class BuildConfig:
-    """What ``real2sim build`` was asked to do."""
+    """What ``real2sim build`` was asked to do: each stage's full config, or the few options
+    the command line sets (used where a stage's config is not given)."""
 
     photos: Path
     """The photo folder."""
@@ -67,6 +61,12 @@ class BuildConfig:
     seed: int = 0
     force: bool = False
     """Redo every stage even when its inputs did not change."""
+    poses_config: PosesConfig | None = None
+    """The pose stage's full config (default: PosesConfig())."""
+    tag_config: TagConfig | None = None
+    """The tag stage's full config (default: TagConfig(model=model, device=device))."""
+    domify_config: DomifyConfig | None = None
+    """The domify stage's full config (default: from scenario, steps, episodes, seed)."""
 
 
 def open_workspace(photos: Path, workspace: Path | None) -> Workspace:
@@ -79,6 +79,13 @@ def open_workspace(photos: Path, workspace: Path | None) -> Workspace:
     if root.resolve() == photos.resolve():
         root = default_root(photos)
     return Workspace.open_for(root, photos)
+
+
+def check_photos(photos: Path) -> None:
+    if not photos.exists():
+        raise InputError(f"{photos}: no such folder. Give the folder that holds your photos.")
+    if not photos.is_dir():
+        raise InputError(f"{photos}: not a folder. Give the folder that holds your photos.")
 
 
 def check_build_config(config: BuildConfig) -> None:
@@ -96,207 +103,91 @@ def check_build_config(config: BuildConfig) -> None:
     domify.parse_scenario_spec(config.scenario)
 
 
-def _workspace_input(workspace: Workspace, path: Path, kind: str) -> dict[str, Any]:
-    # Paths inside the workspace are recorded relative to it, so documents do not depend on
-    # where the workspace lives and rebuilding elsewhere gives the same bytes.
-    return {"path": workspace.relative(path), "sha256": documents.sha256_file(path), "kind": kind}
+# --------------------------------------------------------------------------- one stage each
 
 
-def ingest_stage(
+def ingest_photos(
     workspace: Workspace,
     photos: Path,
     max_size: int = 1600,
     manifest: Path | None = None,
     progress: Progress | None = None,
     force: bool = False,
-) -> tuple[dict[str, Any], StageReport]:
-    """Read the photo folder into ``capture.json`` (reusing every unchanged image's record
-    unless ``force``)."""
+) -> StageResult:
+    """Read the photo folder into ``capture.json`` (unchanged images reuse their records)."""
     from real2sim import ingest
 
-    previous: dict[str, Any] | None = None
-    if workspace.capture_path.exists() and not force:
-        try:
-            previous = documents.read_document(workspace.capture_path, expected="capture")
-        except Real2SimError:
-            previous = None  # unreadable: redo everything, the new document replaces it
     config = ingest.IngestConfig(
-        photos=photos,
-        working_dir=workspace.images_dir,
-        max_size=max_size,
-        manifest=manifest,
-        # PHOTOS/objects/<name>/*.png are cutouts of the user's objects, not a location.
-        ignore=(workspace.root, photos / OBJECTS_DIRNAME),
+        photos=photos, working_dir=workspace.images_dir, max_size=max_size, manifest=manifest
     )
+    skip = (workspace.root, photos / OBJECTS_DIRNAME)
+    inputs: dict[str, Input] = {
+        "photos": Input(
+            "photos", photos, pipeline.folder_fingerprint(photos, skip), workspace.relative(photos)
+        )
+    }
+    if manifest is not None and manifest.is_file():
+        inputs["manifest"] = pipeline.workspace_input(workspace, manifest, "manifest")
+    if workspace.capture_path.is_file() and not force:
+        inputs["previous"] = replace(
+            pipeline.workspace_input(workspace, workspace.capture_path, "capture"), keyed=False
+        )
     # Only a folder this run makes may be removed again: --workspace may name an existing one.
     created = not workspace.root.exists()
     workspace.sweep_temporary_files()
     try:
-        result = ingest.run(config, previous=previous, progress=progress)
+        return pipeline.run_stage(workspace, ingest.INGEST, config, inputs, force=force)
     except Real2SimError:
         # Bad input (no usable image, a bad manifest): leave the photo folder as it was. An
         # interrupt keeps the working copies made so far, for the next run to reuse.
         if created:
             shutil.rmtree(workspace.root, ignore_errors=True)
         raise
-    workspace.ensure(photos)
-    capture = result.document
-    # Recorded relative to the workspace, so another spelling of the same folder (or the
-    # same photos elsewhere) gives the same document.
-    capture["photos"] = workspace.relative(photos)
-    unchanged = previous is not None and documents.dumps(previous) == documents.dumps(capture)
-    if not unchanged:
-        documents.write_document(capture, workspace.capture_path)
-    report = StageReport(
-        stage="ingest",
-        status="unchanged" if unchanged else "done",
-        detail="nothing changed in the photos" if unchanged else "",
-        figures={
-            "images": len(capture["images"]),
-            "rejected": len(capture["rejected"]),
-            "nodes": len(capture["nodes"]),
-            "edges": len(capture["edges"]),
-            "decoded": result.processed,
-            "reused": result.reused,
-        },
-        output=workspace.relative(workspace.capture_path),
-    )
-    report.figures["warnings"] = list(result.warnings)
-    return capture, report
 
 
-def graph_stage(workspace: Workspace, force: bool = False) -> tuple[Revision, StageReport]:
-    """The capture as a scene-graph revision (nodes, rooms, images, edges)."""
+def make_graph(workspace: Workspace, force: bool = False) -> StageResult:
+    """The capture as the first scene-graph revision (nodes, rooms, images, edges)."""
     from real2sim import ingest
 
-    capture_input = _workspace_input(workspace, workspace.capture_path, "capture")
-    key = stage_key("ingest", {}, {"capture": capture_input["sha256"]})
-    existing = None if force else workspace.find_revision("ingest", key)
-    if existing is not None:
-        return existing, StageReport(
-            "graph",
-            "unchanged",
-            output=existing.file,
-            detail=f"revision {existing.id} is up to date",
-        )
-    capture = documents.read_document(workspace.capture_path, expected="capture")
-    document = documents.new_document(
-        "scene-graph",
-        params={"source": "capture"},
-        inputs=[capture_input],
-        graph=ingest.scene_graph_data(capture),
-    )
-    revision = workspace.add_revision("ingest", document, key, parent=None)
-    graph = document["graph"]
-    return revision, StageReport(
-        "graph",
-        "done",
-        detail=f"revision {revision.id}",
-        figures={"nodes": len(graph["nodes"]), "edges": len(graph["edges"])},
-        output=revision.file,
-    )
+    capture = pipeline.workspace_input(workspace, workspace.capture_path, "capture")
+    return pipeline.run_stage(workspace, ingest.GRAPH, None, {"capture": capture}, force=force)
 
 
-def poses_stage(
+def recover_poses(
     workspace: Workspace,
     parent: Revision,
-    config: Any = None,
-    requested: bool = True,
-    required: bool = False,
+    config: PosesConfig | None = None,
+    required: bool = True,
     progress: Progress | None = None,
     force: bool = False,
-    phase: Callable[[str], None] | None = None,
-) -> tuple[Revision, StageReport]:
-    """pycolmap on the working copies: node positions and covisibility edges, a new revision.
-
-    When no model can be made, the graph goes on with its manifest or chain edges (the
-    reason is a warning) unless ``required``.
-    """
-    if not requested:
-        return parent, StageReport("poses", "skipped", detail="not asked for (use --poses)")
+) -> StageResult:
+    """pycolmap on the working copies: node positions and covisibility edges, a new revision."""
     from real2sim import poses
 
-    config = config or poses.PosesConfig()
-    capture = documents.read_document(workspace.capture_path, expected="capture")
-    parent_document = documents.read_document(
-        workspace.revision_path(parent), expected="scene-graph"
-    )
-    try:
-        result = poses.run(
-            config,
-            capture,
-            parent_document,
-            images_dir=workspace.images_dir,
-            work_dir=workspace.root / "colmap",
-            progress=progress,
-            phase=phase,
-            force=force,
-        )
-    except poses.PoseError as problem:
-        if required:
-            raise
-        return parent, StageReport(
-            "poses",
-            "failed",
-            detail="no pose model (see the warning above); edges stay as they were",
-            figures={"warnings": [f"pose recovery failed: {problem}"]},
-        )
-    graph_input = {"path": parent.file, "sha256": parent.sha256, "kind": "scene-graph"}
-    capture_input = _workspace_input(workspace, workspace.capture_path, "capture")
-    key = stage_key("poses", poses.config_params(config), {parent.file: parent.sha256})
-    totals = result.poses.get("totals", {})
-    figures: dict[str, Any] = {
-        "registered": f"{totals.get('registered', '?')}/{totals.get('total', '?')}",
-        "edges": len(result.graph_data["edges"]),
-        "warnings": list(result.warnings),
+    stage = poses.PosesStage(required=required, reuse_reconstruction=not force)
+    inputs = {
+        "graph": pipeline.revision_input(workspace, parent),
+        "capture": pipeline.workspace_input(workspace, workspace.capture_path, "capture"),
     }
-    existing = None if force else workspace.find_revision("poses", key)
-    if existing is not None:
-        return existing, StageReport(
-            "poses",
-            "unchanged",
-            output=existing.file,
-            figures=figures,
-            detail=f"revision {existing.id} is up to date",
-        )
-    poses_path = workspace.root / "poses" / f"{key[:16]}.poses.json"
-    documents.write_document(
-        poses.poses_document(result, config, [graph_input, capture_input]), poses_path
-    )
-    document = documents.new_document(
-        "scene-graph",
-        params=poses.config_params(config),
-        inputs=[graph_input, _workspace_input(workspace, poses_path, "poses")],
-        graph=result.graph_data,
-    )
-    revision = workspace.add_revision("poses", document, key, parent=parent)
-    return revision, StageReport(
-        "poses", "done", detail=f"revision {revision.id}", figures=figures, output=revision.file
+    return pipeline.run_stage(
+        workspace,
+        stage,
+        config or poses.PosesConfig(),
+        inputs,
+        parent=parent,
+        force=force,
+        progress=progress,
     )
 
 
-def poses_of(workspace: Workspace, revision: Revision) -> Path | None:
-    """The poses document of the newest poses revision at or above ``revision``."""
-    by_id = {r.id: r for r in workspace.revisions()}
-    current: Revision | None = revision
-    while current is not None:
-        document = documents.read_document(workspace.revision_path(current), expected="scene-graph")
-        for entry in document.get("inputs", []):
-            if entry.get("kind") == "poses":
-                return workspace.root / entry["path"]
-        current = by_id.get(current.parent) if current.parent else None
-    return None
-
-
-def tag_stage(
+def tag_revision(
     workspace: Workspace,
     parent: Revision,
-    config: Any = None,
-    required: bool = False,
-    previews: bool = False,
+    config: TagConfig | None = None,
+    required: bool = True,
     progress: Progress | None = None,
     force: bool = False,
-) -> tuple[Revision, StageReport]:
+) -> StageResult:
     """YOLO on every view: node objects and inferred rooms in a new revision.
 
     Without a model (no ``--model``, no ``$REAL2SIM_MODEL``, no network for the default) the
@@ -305,274 +196,220 @@ def tag_stage(
     """
     from real2sim import tag
 
-    config = config or tag.TagConfig()
-    parent_document = documents.read_document(
-        workspace.revision_path(parent), expected="scene-graph"
-    )
-    graph_input = {"path": parent.file, "sha256": parent.sha256, "kind": "scene-graph"}
-    try:
-        result = tag.run(
-            config,
-            parent_document,
-            images_dir=workspace.images_dir,
-            cache_dir=workspace.root / "cache" / "tag",
-            previews_dir=workspace.root / "previews" if previews else None,
-            progress=progress,
-            inputs=[graph_input],
-        )
-    except tag.ModelUnavailable as problem:
-        if required:
-            raise StageUnavailable(f"--require-tags: {problem}") from None
-        # The full reason and fix go out as a warning; the table keeps a short note.
-        return parent, StageReport(
-            "tag",
-            "skipped",
-            detail="no detector weights (see the warning above); the DOM is made untagged",
-            figures={"warnings": [f"tagging skipped: {problem}"]},
-        )
-    key = stage_key("tag", result.detections["params"], {parent.file: parent.sha256})
-    figures = {
-        "images": len(result.detections["images"]),
-        "tagged": result.tagged,
-        "cached": result.cached,
-        "warnings": list(result.warnings),
-    }
-    existing = None if force else workspace.find_revision("tag", key)
-    if existing is not None:
-        return existing, StageReport(
-            "tag",
-            "unchanged",
-            output=existing.file,
-            figures=figures,
-            detail=f"revision {existing.id} is up to date",
-        )
-    detections_path = workspace.root / "detections" / f"{key[:16]}.detections.json"
-    documents.write_document(result.detections, detections_path)
-    document = result.graph_document
-    document["inputs"] = [
-        *document["inputs"],
-        _workspace_input(workspace, detections_path, "detections"),
-    ]
-    revision = workspace.add_revision("tag", document, key, parent=parent)
-    nodes = document["graph"]["nodes"]
-    figures["nodes with objects"] = sum(1 for node in nodes if node.get("objects"))
-    figures["rooms inferred"] = sum(1 for node in nodes if node.get("room_source") == "inferred")
-    return revision, StageReport(
-        "tag", "done", detail=f"revision {revision.id}", figures=figures, output=revision.file
+    return pipeline.run_stage(
+        workspace,
+        tag.TagStage(required=required),
+        config or tag.TagConfig(),
+        {"graph": pipeline.revision_input(workspace, parent)},
+        parent=parent,
+        force=force,
+        progress=progress,
     )
 
 
-def detections_of(workspace: Workspace, revision: Revision) -> Path | None:
-    """The detections document a tag revision was made with (None for other revisions)."""
-    document = documents.read_document(workspace.revision_path(revision), expected="scene-graph")
-    for entry in document.get("inputs", []):
-        if entry.get("kind") == "detections":
-            return workspace.root / entry["path"]
-    return None
+def composite_parent(workspace: Workspace, revision: Revision, name: str) -> Revision:
+    """The revision to paste ``name`` into: compositing the same object again redoes it on
+    the graph it was pasted into (its views are replaced anyway), not on top of itself."""
+    from real2sim import documents
+
+    current = revision
+    while current.stage == "composite" and current.parent:
+        document = documents.read_document(workspace.revision_path(current), "scene-graph")
+        grandparent = workspace.revision_by_id(current.parent)
+        if document["params"].get("object") != name or grandparent is None:
+            break
+        current = grandparent
+    return current
 
 
-def composite_stage(
+def composite_object(
     workspace: Workspace,
-    parent: Revision,
-    object_name: str,
-    cutout: Path | None = None,
-    box: tuple[int, int, int, int] | None = None,
-    nodes: tuple[str, ...] | None = None,
-    per_node: int = 2,
-    seed: int = 0,
-    blend: str = "alpha",
-    shadow: bool = True,
+    revision: Revision,
+    config: CompositeConfig,
     progress: Progress | None = None,
-) -> tuple[Revision, StageReport]:
-    """Paste an object into the views of ``parent``: composites, labels, a new revision."""
+    force: bool = False,
+) -> StageResult:
+    """Paste an object into the views of ``revision``: composites, labels, a new revision."""
     from real2sim import composite
     from real2sim.rooms import object_id
 
-    name = object_id(object_name)
-    graph_document = documents.read_document(
-        workspace.revision_path(parent), expected="scene-graph"
-    )
-    # Compositing the same object again redoes it on the graph it was pasted into (its
-    # views are replaced anyway), so an unchanged re-run finds its revision by key.
-    while parent.stage == "composite" and graph_document["params"].get("object") == name:
-        grandparent = next((r for r in workspace.revisions() if r.id == parent.parent), None)
-        if grandparent is None:
-            break
-        parent = grandparent
-        graph_document = documents.read_document(
-            workspace.revision_path(parent), expected="scene-graph"
-        )
-    inputs: list[dict[str, Any]] = [
-        {"path": parent.file, "sha256": parent.sha256, "kind": "scene-graph"}
-    ]
+    name = object_id(config.object)
+    parent = composite_parent(workspace, revision, name)
+    inputs: dict[str, Input] = {"graph": pipeline.revision_input(workspace, parent)}
     warnings: list[str] = []
-    detections_path = detections_of(workspace, parent)
-    if detections_path is not None:
-        detections = documents.read_document(detections_path, expected="detections")
-        inputs.append(_workspace_input(workspace, detections_path, "detections"))
+    detections = workspace.output_in_chain(parent, "detections")
+    if detections is not None:
+        inputs["detections"] = pipeline.workspace_input(workspace, detections, "detections")
     else:
-        detections = None
         warnings.append(
             f"revision {parent.id} is not tagged: no support surfaces are known, so the "
             f"{name} goes on the lower part of each view, and the capture's own views cannot "
             "give a cutout. Run 'real2sim tag' first for both."
         )
+    poses = workspace.output_in_chain(parent, "poses")
+    if poses is not None:
+        inputs["poses"] = pipeline.workspace_input(workspace, poses, "poses")
     assets = workspace.root / OBJECTS_DIRNAME
     photos = workspace.photos
     if not (assets / name).is_dir() and photos is not None:
         assets = photos / OBJECTS_DIRNAME
-    config = composite.CompositeConfig(
-        object=name,
-        cutout=cutout,
-        box=box,
-        nodes=nodes,
-        per_node=per_node,
-        seed=seed,
-        blend=blend,  # type: ignore[arg-type]
-        shadow=shadow,
-    )
-    result = composite.run(
+    if (assets / name).is_dir():
+        folder = assets / name
+        inputs["assets"] = Input(
+            "cutouts", assets, pipeline.folder_fingerprint(folder), workspace.relative(folder)
+        )
+    if config.cutout is not None and Path(config.cutout).is_file():
+        inputs["cutout"] = pipeline.workspace_input(workspace, Path(config.cutout), "cutout")
+    if photos is not None:
+        inputs["photos"] = Input("photos", photos, "", workspace.relative(photos), keyed=False)
+    result = pipeline.run_stage(
+        workspace,
+        composite.COMPOSITE,
         config,
-        graph_document,
-        detections,
-        images_dir=workspace.images_dir,
-        output_dir=workspace.composites_dir / name,
-        assets_dir=assets,
-        photos_dir=photos,
-        inputs=inputs,
+        inputs,
+        parent=parent,
+        force=force,
         progress=progress,
     )
-    key = stage_key(
-        "composite", composite.config_params(config), {e["path"]: e["sha256"] for e in inputs}
-    )
-    existing = workspace.find_revision("composite", key)
-    figures = {
-        "composites": len(result.composites.get("composites", [])),
-        "warnings": [*warnings, *result.warnings],
-    }
-    if existing is not None:
-        return existing, StageReport(
-            "composite",
-            "unchanged",
-            output=existing.file,
-            figures=figures,
-            detail=f"revision {existing.id} is up to date",
-        )
-    revision = workspace.add_revision("composite", result.graph_document, key, parent=parent)
-    return revision, StageReport(
-        "composite",
-        "done",
-        detail=f"revision {revision.id}; labels in {workspace.relative(result.output_dir)}",
-        figures=figures,
-        output=revision.file,
-    )
+    result.report.warnings[:0] = warnings
+    return result
 
 
-def domify_stage(
+def domify_revision(
     workspace: Workspace,
     revision: Revision,
-    config: Any,
-    extra_inputs: list[dict[str, Any]] | None = None,
+    config: DomifyConfig,
+    habits: Path | None = None,
     output: Path | None = None,
     force: bool = False,
-) -> tuple[Path, StageReport, Any]:
-    """Domify a revision into ``doms/`` (or ``output``); reuse the DOM when nothing changed."""
+) -> StageResult:
+    """Domify a revision into ``doms/`` (or ``output``); the DOM found again when unchanged."""
     from real2sim import domify
 
-    graph_input = {"path": revision.file, "sha256": revision.sha256, "kind": "scene-graph"}
-    inputs = [graph_input, *(extra_inputs or [])]
-    params = dataclasses.asdict(config)
-    key = stage_key("domify", params, {entry["path"]: entry["sha256"] for entry in inputs})
-    existing = workspace.find_dom(key) if output is None and not force else None
-    if existing is not None:
-        return (
-            existing,
-            StageReport(
-                "domify",
-                "unchanged",
-                output=workspace.relative(existing),
-                detail="the DOM is up to date",
-            ),
-            None,
-        )
-    source = documents.read_document(workspace.revision_path(revision), expected="scene-graph")
-    result = domify.run(config, source, inputs)
-    scenario = result.document["params"]["scenario"]
-    target = output or workspace.dom_path(scenario, revision, key)
-    documents.write_document(result.document, target)
-    if output is None:
-        workspace.add_dom(target, key, revision, scenario)
-    report = StageReport(
-        "domify",
-        "done",
-        detail=f"{scenario}, from revision {revision.id}",
-        figures={
-            "objects": len(result.objects),
-            "skipped_objects": len(result.skipped),
-            "steps": config.steps,
-            "episodes": config.episodes,
-            "warnings": list(result.warnings),
-        },
-        output=str(target) if output else workspace.relative(target),
+    inputs = {"graph": pipeline.revision_input(workspace, revision)}
+    if habits is not None:
+        inputs["habits"] = pipeline.workspace_input(workspace, habits, "habits")
+    return pipeline.run_stage(
+        workspace, domify.DOMIFY, config, inputs, parent=revision, output=output, force=force
     )
-    return target, report, result
+
+
+def write_previews(workspace: Workspace, step: StageResult) -> list[Path]:
+    """Every view of a tag run with its boxes, as JPEGs in the workspace's ``previews/``."""
+    from real2sim import documents
+    from real2sim.show.views import write_previews as draw
+
+    detections = step.paths.get("detections")
+    if detections is None:
+        return []
+    document = documents.read_document(detections, expected="detections")
+    return draw(document, workspace.images_dir, workspace.root / "previews")
+
+
+# --------------------------------------------------------------------------- build
 
 
 def run(
     config: BuildConfig, progress_for: ProgressFor | None = None
 ) -> tuple[Workspace, list[StageReport]]:
-    """ingest -> (poses) -> tag -> domify, each skipped when its inputs did not change."""
-    from real2sim import domify
+    """ingest -> graph -> (poses) -> tag -> domify through the one runner, each stage with its
+    full config, each skipped before any work when its inputs and parameters did not change."""
+    from real2sim import tag
 
     check_build_config(config)
     workspace = open_workspace(config.photos, config.workspace)
+
+    def bar(name: str) -> Progress | None:
+        return progress_for(name) if progress_for else None
+
     reports: list[StageReport] = []
-    _, report = ingest_stage(
-        workspace,
-        config.photos,
-        config.max_size,
-        config.manifest,
-        progress_for("ingest") if progress_for else None,
-        config.force,
+    step = ingest_photos(
+        workspace, config.photos, config.max_size, config.manifest, bar("ingest"), config.force
     )
-    reports.append(report)
-    revision, report = graph_stage(workspace, config.force)
-    reports.append(report)
-    from real2sim import poses
+    reports.append(step.report)
+    step = make_graph(workspace, config.force)
+    reports.append(step.report)
+    revision = _revision(step)
+    if config.poses or config.require_poses:
+        try:
+            step = recover_poses(
+                workspace,
+                revision,
+                config.poses_config,
+                required=config.require_poses,
+                progress=bar("poses"),
+                force=config.force,
+            )
+        except PoseError as problem:
+            raise PoseError(f"--require-poses: {problem}") from None
+        revision = _revision(step, revision)
+        reports.append(step.report)
+    else:
+        reports.append(StageReport("poses", Status.SKIPPED, "not asked for (use --poses)"))
+    tag_config = config.tag_config or tag.TagConfig(model=config.model, device=config.device)
+    step = _tag_for_build(workspace, revision, tag_config, config, bar("tag"))
+    revision = _revision(step, revision)
+    reports.append(step.report)
+    workspace.set_head(revision)
+    step = domify_revision(workspace, revision, _domify_config(config), force=config.force)
+    reports.append(step.report)
+    return workspace, reports
+
+
+def _tag_for_build(
+    workspace: Workspace,
+    revision: Revision,
+    tag_config: TagConfig,
+    config: BuildConfig,
+    progress: Progress | None,
+) -> StageResult:
+    from real2sim.errors import ModelUnavailable, StageUnavailable
 
     try:
-        revision, report = poses_stage(
+        return tag_revision(
             workspace,
             revision,
-            requested=config.poses or config.require_poses,
-            required=config.require_poses,
-            progress=progress_for("poses") if progress_for else None,
+            tag_config,
+            required=config.require_tags,
+            progress=progress,
             force=config.force,
         )
-    except poses.PoseError as problem:
-        raise poses.PoseError(f"--require-poses: {problem}") from None
-    reports.append(report)
-    from real2sim import tag
+    except ModelUnavailable as problem:
+        raise StageUnavailable(f"--require-tags: {problem}") from None
 
-    tag_config = tag.TagConfig(model=config.model, device=config.device)
-    revision, report = tag_stage(
-        workspace,
-        revision,
-        tag_config,
-        config.require_tags,
-        progress=progress_for("tag") if progress_for else None,
-        force=config.force,
-    )
-    reports.append(report)
-    workspace.set_head(revision)
+
+def _domify_config(config: BuildConfig) -> DomifyConfig:
+    from real2sim import domify
+
+    if config.domify_config is not None:
+        return config.domify_config
     default, per_object = domify.parse_scenario_spec(config.scenario)
-    domify_config = domify.DomifyConfig(
+    return domify.DomifyConfig(
         scenario=default,
         object_scenarios=per_object,
         steps=config.steps,
         episodes=config.episodes,
         seed=config.seed,
     )
-    _, report, _ = domify_stage(workspace, revision, domify_config, force=config.force)
-    reports.append(report)
-    return workspace, reports
+
+
+def _revision(step: StageResult, fallback: Revision | None = None) -> Revision:
+    revision = step.revision or fallback
+    if revision is None:  # pragma: no cover - every revision stage returns one or its parent
+        raise Real2SimError(f"{step.report.stage}: no scene-graph revision to go on from.")
+    return revision
+
+
+def report_figures(report: StageReport) -> dict[str, Any]:
+    """The figures of a report with its warnings, as ``--json`` and older callers saw them."""
+    return {**report.figures, "warnings": list(report.warnings)}
+
+
+def poses_of(workspace: Workspace, revision: Revision) -> Path | None:
+    """The poses document of the newest poses revision at or above ``revision`` (the index)."""
+    return workspace.output_in_chain(revision, "poses")
+
+
+def detections_of(workspace: Workspace, revision: Revision) -> Path | None:
+    """The detections document ``revision``'s views were tagged with (the index)."""
+    return workspace.output_in_chain(revision, "detections")

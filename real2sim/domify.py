@@ -19,6 +19,7 @@ object does not change the others, and per-object scenarios mix freely.
 
 from __future__ import annotations
 
+import dataclasses
 import random
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from real2sim import documents
 from real2sim.errors import GraphError, InputError
+from real2sim.pipeline import Inputs, Output, Progress
 from real2sim.rooms import (
     DEFAULT_OBJECT_ROOMS,
     DEFAULT_OBJECTS,
@@ -504,3 +506,39 @@ def timeline(document: Mapping[str, Any], episode_index: int) -> dict[str, dict[
             at_t[path[t]].append(name)
         result[str(t + 1)] = at_t
     return result
+
+
+# --------------------------------------------------------------------------- the stage interface
+
+
+@dataclass(frozen=True)
+class DomifyStage:
+    """A scene graph (and a habits file) -> the DOM in ``doms/`` (pipeline.Stage).
+
+    Inputs: "graph" (a revision or a scene-graph/DOM file) and "habits" when given. Only
+    documents: the runner writes the DOM and records it.
+    """
+
+    name: str = "domify"
+    folder: str = "doms"
+    up_to_date: str = "the DOM is up to date"
+
+    def params(self, config: DomifyConfig, inputs: Inputs, out_dir: Path) -> dict[str, Any]:
+        return dataclasses.asdict(config)
+
+    def run(
+        self, config: DomifyConfig, inputs: Inputs, out_dir: Path, progress: Progress | None
+    ) -> Output:
+        source = inputs["graph"]
+        entries = [source.entry(), *(i.entry() for role, i in inputs.items() if role != "graph")]
+        result = run(config, source.read(("scene-graph", "dom")), entries)
+        figures = {
+            "objects": len(result.objects),
+            "skipped_objects": len(result.skipped),
+            "steps": config.steps,
+            "episodes": config.episodes,
+        }
+        return Output({"dom": result.document}, figures=figures, warnings=list(result.warnings))
+
+
+DOMIFY = DomifyStage()

@@ -102,16 +102,20 @@ class Output:
 
 
 class Stage(Protocol):
-    """What :func:`run_stage` needs of a stage (see the module docstring)."""
+    """What :func:`run_stage` needs of a stage (see the module docstring).
 
-    name: str
-    """The stage's name in reports, keys and revision ids ("tag" -> r0002-tag)."""
-    folder: str
-    """Its folder in the workspace: ``out_dir`` (may use config-specific subfolders).
-
-    A stage may also have a ``label``: its name in reports when that differs from ``name``.
-    ``params`` or ``run`` raise StageNotRun when the stage cannot run and is not required.
+    ``name`` is the stage's name in keys and revision ids ("tag" -> r0002-tag); ``folder``
+    its folder in the workspace, the ``out_dir`` it may write in. A stage may also have a
+    ``label`` (its name in reports when that differs), an ``up_to_date`` note and a
+    ``figures_when_unchanged`` method. ``params`` or ``run`` raise StageNotRun when the stage
+    cannot run and is not required.
     """
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def folder(self) -> str: ...
 
     def params(self, config: Any, inputs: Inputs, out_dir: Path) -> dict[str, Any]: ...
 
@@ -139,9 +143,9 @@ class StageReport:
             "stage": self.stage,
             "status": str(self.status),
             "detail": self.detail,
-            "figures": {**self.figures, "warnings": list(self.warnings)},
+            # Warnings sit with the figures, as in the table; only where there are some.
+            "figures": {**self.figures, **({"warnings": self.warnings} if self.warnings else {})},
             "output": self.output,
-            "files": dict(self.files),
         }
 
 
@@ -318,13 +322,16 @@ def _record(
         report_name(stage), status, detail, output.figures, shown, output.warnings, files
     )
     if record:
+        # Recorded as a run that found everything done, so the index does not depend on how
+        # much of the work an earlier, interrupted run had already left behind.
+        adjust = getattr(stage, "figures_when_unchanged", None)
         workspace.record_run(
             stage=stage.name,
             key=key,
             parent=parent.id if parent is not None else None,
             revision=revision.id if revision is not None and revision is not parent else None,
             files={kind: path for kind, path in written.items()},
-            figures=output.figures,
+            figures=adjust(output.figures) if adjust else output.figures,
             warnings=output.warnings,
             output=shown,
         )
@@ -356,6 +363,7 @@ def field_docs(config_class: type) -> dict[str, str]:
 def _field_docs(config_class: type) -> tuple[tuple[str, str], ...]:
     import ast
     import inspect
+    import itertools
     import textwrap
 
     try:
@@ -364,7 +372,7 @@ def _field_docs(config_class: type) -> tuple[tuple[str, str], ...]:
         return ()
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
     found: list[tuple[str, str]] = []
-    for statement, following in zip(body, body[1:], strict=False):
+    for statement, following in itertools.pairwise(body):
         if (
             isinstance(statement, ast.AnnAssign)
             and isinstance(statement.target, ast.Name)

@@ -12,16 +12,9 @@ from typing import TYPE_CHECKING, Any
 from real2sim.console import console, info, verbosity, warn
 
 if TYPE_CHECKING:
-    from real2sim.build import StageReport
     from real2sim.evaluate.stage import EvaluationRun
+    from real2sim.pipeline import StageReport
     from real2sim.workspace import Revision, Workspace
-
-_STATUS_COLOURS = {
-    "done": "green",
-    "unchanged": "cyan",
-    "skipped": "dim",
-    "not available": "yellow",
-}
 
 
 def print_json(
@@ -63,7 +56,7 @@ def shown_path(path: Path) -> str:
 
 
 def stage_warnings(reports: Sequence[StageReport]) -> list[str]:
-    return [message for report in reports for message in report.figures.get("warnings", [])]
+    return [message for report in reports for message in report.warnings]
 
 
 def show_stages(reports: Sequence[StageReport], title: str) -> None:
@@ -74,6 +67,8 @@ def show_stages(reports: Sequence[StageReport], title: str) -> None:
 
 def stage_table(reports: Sequence[StageReport], title: str) -> None:
     from rich.table import Table
+
+    from real2sim.pipeline import STATUS_COLOURS
 
     if verbosity.level < 0:
         return
@@ -87,7 +82,7 @@ def stage_table(reports: Sequence[StageReport], title: str) -> None:
         note = report.output or report.detail
         if report.output and report.detail:
             note = f"{report.output} ({report.detail})"
-        colour = _STATUS_COLOURS.get(report.status, "white")
+        colour = STATUS_COLOURS[report.status]
         table.add_row(report.stage, f"[{colour}]{report.status}[/]", figures, note)
     console.print(table)
 
@@ -108,13 +103,7 @@ def print_stages_json(workspace: Path, reports: Sequence[StageReport], **fields:
 
 
 def _stage_json(report: StageReport) -> dict[str, Any]:
-    return {
-        "stage": report.stage,
-        "status": report.status,
-        "detail": report.detail,
-        "figures": report.figures,
-        "output": report.output,
-    }
+    return report.as_json()
 
 
 # --------------------------------------------------------------------------- domify

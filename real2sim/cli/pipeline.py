@@ -42,8 +42,8 @@ from real2sim.cli.output import (
 from real2sim.console import info
 
 if TYPE_CHECKING:
-    from real2sim.build import StageReport
-    from real2sim.workspace import Revision, Workspace
+    from real2sim.pipeline import StageResult
+    from real2sim.workspace import Workspace
 
 
 @command("Pipeline")
@@ -62,13 +62,14 @@ def ingest(
     build.check_build_config(build.BuildConfig(photos=photos, max_size=max_size))
     found = build.open_workspace(photos, workspace)
     with ImageProgress("ingest") as progress:
-        _, report = build.ingest_stage(found, photos, max_size, manifest, progress)
+        report = build.ingest_photos(found, photos, max_size, manifest, progress).report
     print_warnings(stage_warnings([report]))
-    revision, graph_report = build.graph_stage(found)
-    found.set_head(revision)
-    stage_table([report, graph_report], "real2sim ingest")
+    graph = build.make_graph(found)
+    assert graph.revision is not None
+    found.set_head(graph.revision)
+    stage_table([report, graph.report], "real2sim ingest")
     if as_json:
-        print_stages_json(found.root, [report, graph_report])
+        print_stages_json(found.root, [report, graph.report])
 
 
 @command("Pipeline")
@@ -123,7 +124,7 @@ def build(
     with ImageProgress() as bars:
         found, reports = stage.run(config, bars.stage)
     show_stages(reports, "real2sim build")
-    if all(report.status in ("unchanged", "skipped", "not available") for report in reports):
+    if all(report.status in ("unchanged", "skipped") for report in reports):
         info("[cyan]nothing to do:[/] the photos and parameters did not change.")
     dom = found.root / str(next(r.output for r in reports if r.stage == "domify"))
     info(f"workspace {found.root}; DOM {dom}")
@@ -180,17 +181,8 @@ def poses(
         camera_mode=camera_mode,  # type: ignore[arg-type]
     )
     with ImageProgress("poses") as progress:
-        new_revision, report = stage.poses_stage(
-            found,
-            parent,
-            config,
-            requested=True,
-            required=True,
-            progress=progress,
-            force=force,
-            phase=lambda name: progress.describe(f"poses: {name}"),
-        )
-    _finish_stage(found, new_revision, report, "real2sim poses", as_json)
+        step = stage.recover_poses(found, parent, config, progress=progress, force=force)
+    _finish_stage(found, step, "real2sim poses", as_json)
 
 
 @command("Pipeline")
@@ -233,16 +225,10 @@ def tag(
         batch=batch,
     )
     with ImageProgress("tag") as progress:
-        new_revision, report = stage.tag_stage(
-            found,
-            parent,
-            config,
-            required=True,
-            previews=previews,
-            progress=progress,
-            force=force,
-        )
-    _finish_stage(found, new_revision, report, "real2sim tag", as_json)
+        step = stage.tag_revision(found, parent, config, progress=progress, force=force)
+    if previews:
+        stage.write_previews(found, step)
+    _finish_stage(found, step, "real2sim tag", as_json)
 
 
 @command("Pipeline")
@@ -278,24 +264,23 @@ def composite(
     """Paste a portable object into the capture's photos: views, YOLO/COCO labels, a revision."""
     from real2sim import build as stage
     from real2sim import workspace as workspaces
+    from real2sim.composite import CompositeConfig
     from real2sim.console import ImageProgress
 
     found = workspaces.discover(workspace)
+    config = CompositeConfig(
+        object=object_name,
+        cutout=cutout,
+        box=parse_box(box),
+        nodes=comma_list(nodes),
+        per_node=per_node,
+        seed=seed,
+        blend=blend,  # type: ignore[arg-type]
+        shadow=not no_shadow,
+    )
     with ImageProgress("composite") as progress:
-        revision, report = stage.composite_stage(
-            found,
-            found.resolve_revision("head"),
-            object_name=object_name,
-            cutout=cutout,
-            box=parse_box(box),
-            nodes=comma_list(nodes),
-            per_node=per_node,
-            seed=seed,
-            blend=blend,
-            shadow=not no_shadow,
-            progress=progress,
-        )
-    _finish_stage(found, revision, report, "real2sim composite", as_json)
+        step = stage.composite_object(found, found.resolve_revision("head"), config, progress)
+    _finish_stage(found, step, "real2sim composite", as_json)
 
 
 @command("Pipeline")
@@ -360,36 +345,36 @@ def domify(
         episodes=episodes,
         seed=seed,
     )
-    extra_inputs = [documents.file_input(habits, "habits")] if habits else []
     path = stage.file_argument(graph)
     if path is not None:
+        extra_inputs = [documents.file_input(habits, "habits")] if habits else []
         written, result = stage.run_file(config, path, output, extra_inputs)
-        root, status = None, "done"
+        root, status, warnings = None, "done", list(result.warnings)
     else:
         found = workspaces.discover(workspace)
         revision = found.resolve_revision(graph or "head")
-        written, report, result = build.domify_stage(found, revision, config, extra_inputs, output)
-        root, status = found.root, report.status
-        if result is None:  # unchanged: show the stored DOM
+        step = build.domify_revision(found, revision, config, habits, output)
+        written = step.paths["dom"]
+        root, status, warnings = found.root, str(step.report.status), step.report.warnings
+        if step.report.status == "unchanged":  # show the stored DOM
             info(f"[green]unchanged[/] {written} is up to date (same graph and parameters).")
-    if result is not None:
-        print_warnings(result.warnings)
-        dom_table(result.document, written)
+    document = documents.read_document(written, expected="dom")
+    if status == "done":
+        print_warnings(warnings)
+        dom_table(document, written)
         info(
-            f"{len(result.objects)} objects, T={steps}, E={episodes}, seed={seed}; "
-            f"{len(result.skipped)} skipped."
+            f"{len(document['objects'])} objects, T={steps}, E={episodes}, seed={seed}; "
+            f"{len(document.get('skipped_objects', []))} skipped."
         )
     if as_json:
-        document = result.document if result is not None else documents.read_document(written)
         print_dom_json(root, status, written, document, steps=steps, episodes=episodes, seed=seed)
 
 
-def _finish_stage(
-    found: Workspace, revision: Revision, report: StageReport, title: str, as_json: bool
-) -> None:
-    """After a one-stage command: ``revision`` becomes the head; the stage's warnings, its
+def _finish_stage(found: Workspace, step: StageResult, title: str, as_json: bool) -> None:
+    """After a one-stage command: its revision becomes the head; the stage's warnings, its
     table and, with --json, its summary."""
-    found.set_head(revision)
-    show_stages([report], title)
+    if step.revision is not None:
+        found.set_head(step.revision)
+    show_stages([step.report], title)
     if as_json:
-        print_stages_json(found.root, [report])
+        print_stages_json(found.root, [step.report])
