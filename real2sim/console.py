@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
 from rich.markup import escape
+
+if TYPE_CHECKING:
+    from real2sim.pipeline import Progress
 
 
 @dataclass
@@ -18,9 +20,6 @@ class Verbosity:
 
 verbosity = Verbosity()
 console = Console(stderr=True, highlight=False)
-
-Progress = Callable[[int, int], None]
-"""A stage's progress callback: ``progress(done, total)`` after each image or item."""
 
 
 def info(message: str) -> None:

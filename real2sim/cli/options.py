@@ -11,7 +11,24 @@ from typing import Annotated, Any
 
 import typer
 
+from real2sim.domify import DomifyConfig
 from real2sim.errors import InputError
+from real2sim.ingest.stage import IngestConfig
+from real2sim.pipeline import field_docs
+from real2sim.tag.config import TagConfig
+
+
+def described(config_class: type, field: str, *flags: str, extra: str = "", **settings: Any) -> Any:
+    """A ``typer.Option`` whose help is the docstring of ``config_class.field``: each option is
+    described once, beside the setting it controls (``extra`` adds what only the command line
+    has, such as its default's source)."""
+    text = field_docs(config_class).get(field, "")
+    # Docstrings are written for readers of the code: no reST quotes, no line breaks, and
+    # rich would read "[...]" as markup.
+    text = f"{text} {extra}".replace("``", "").replace("None: ", "If not given: ")
+    text = " ".join(text.split()).replace("[", "\\[")
+    return typer.Option(*flags, help=text, **settings)
+
 
 WorkspaceOption = Annotated[
     Path | None,
@@ -33,32 +50,24 @@ NewWorkspaceOption = Annotated[
     ),
 ]
 PhotosArgument = Annotated[Path, typer.Argument(help="The photo folder.", show_default=False)]
-MaxSizeOption = Annotated[
-    int, typer.Option("--max-size", help="Long side of the working copies, px.")
-]
+MaxSizeOption = Annotated[int, described(IngestConfig, "max_size", "--max-size")]
 ManifestOption = Annotated[
-    Path | None,
-    typer.Option(
-        "--manifest",
-        help="Capture manifest \\[default: PHOTOS/capture.yaml|json|toml].",
-        show_default=False,
-    ),
+    Path | None, described(IngestConfig, "manifest", "--manifest", show_default=False)
 ]
 ModelOption = Annotated[
     str | None,
-    typer.Option(
+    described(
+        TagConfig,
+        "model",
         "--model",
         "-m",
-        help="Detector weights: a path (.pt, .onnx, .tflite, OpenVINO folder) or an ultralytics "
-        "name \\[default: $REAL2SIM_MODEL, else yolov8n.pt, downloaded where there is network].",
+        extra="yolov8n.pt is downloaded where there is network.",
         show_default=False,
     ),
 ]
-DeviceOption = Annotated[
-    str, typer.Option("--device", help="Where the detector runs: cpu, cuda:0, ...")
-]
-StepsOption = Annotated[int, typer.Option("--steps", "-T", help="Timesteps per episode.")]
-EpisodesOption = Annotated[int, typer.Option("--episodes", "-E", help="Number of episodes.")]
+DeviceOption = Annotated[str, described(TagConfig, "device", "--device")]
+StepsOption = Annotated[int, described(DomifyConfig, "steps", "--steps", "-T")]
+EpisodesOption = Annotated[int, described(DomifyConfig, "episodes", "--episodes", "-E")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print a JSON summary on stdout.")]
 DocumentArgument = Annotated[
     str | None,
@@ -97,11 +106,20 @@ def check_choice(option: str, value: str, choices: tuple[str, ...]) -> None:
         raise InputError(f"{option}: {value!r}; use {allowed}.")
 
 
-def comma_list(text: str | None) -> tuple[str, ...] | None:
-    """``"cup, bottle,,chair"`` -> ("cup", "bottle", "chair"); None (or "") -> None."""
+def comma_list(text: str | None, option: str | None = None) -> tuple[str, ...] | None:
+    """``"cup, bottle,,chair"`` -> ("cup", "bottle", "chair"); None (or "") -> None.
+
+    With ``option`` (its flag), a list that names nothing (``","``) is refused here, so the
+    message is about the list and not about whatever an empty list leads to later."""
     if not text:
         return None
-    return tuple(filter(None, (item.strip() for item in text.split(","))))
+    items = tuple(filter(None, (item.strip() for item in text.split(","))))
+    if option is not None and not items:
+        raise InputError(
+            f"{option}: {text[:40]!r} names nothing; give names separated by commas "
+            f"(e.g. {option} mug,phone), or leave {option} out."
+        )
+    return items
 
 
 def parse_box(text: str | None) -> tuple[int, int, int, int] | None:

@@ -8,10 +8,11 @@ command so that ``--help`` stays fast.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any, get_args
 
 import typer
 
+from real2sim.build import BuildConfig
 from real2sim.cli.app import command
 from real2sim.cli.options import (
     DeviceOption,
@@ -27,6 +28,7 @@ from real2sim.cli.options import (
     check_choice,
     check_photo_folder,
     comma_list,
+    described,
     parse_box,
     revision_argument,
 )
@@ -39,18 +41,29 @@ from real2sim.cli.output import (
     stage_table,
     stage_warnings,
 )
+from real2sim.composite.config import CompositeConfig
 from real2sim.console import info
+from real2sim.domify import DomifyConfig
+from real2sim.ingest.stage import IngestConfig
+from real2sim.pipeline import default_of
+from real2sim.poses.stage import CameraMode, Matcher, PosesConfig
+from real2sim.tag.config import TagConfig
 
 if TYPE_CHECKING:
     from real2sim.pipeline import StageResult
     from real2sim.workspace import Workspace
 
 
+def _choices(literal: Any) -> str:
+    """``Literal["a", "b"]`` -> "One of: a, b." for an option's help."""
+    return f"One of: {', '.join(get_args(literal))}."
+
+
 @command("Pipeline")
 def ingest(
     photos: PhotosArgument,
     workspace: NewWorkspaceOption = None,
-    max_size: MaxSizeOption = 1600,
+    max_size: MaxSizeOption = default_of(IngestConfig, "max_size"),
     manifest: ManifestOption = None,
     as_json: JsonOption = False,
 ) -> None:
@@ -76,28 +89,30 @@ def ingest(
 def build(
     photos: PhotosArgument,
     workspace: NewWorkspaceOption = None,
-    max_size: MaxSizeOption = 1600,
+    max_size: MaxSizeOption = default_of(IngestConfig, "max_size"),
     manifest: ManifestOption = None,
-    poses: Annotated[
-        bool, typer.Option("--poses", help="Recover camera poses (pycolmap).")
-    ] = False,
+    poses: Annotated[bool, described(BuildConfig, "poses", "--poses")] = default_of(
+        BuildConfig, "poses"
+    ),
     require_poses: Annotated[
-        bool, typer.Option("--require-poses", help="Fail if poses cannot be recovered.")
-    ] = False,
+        bool, described(BuildConfig, "require_poses", "--require-poses")
+    ] = default_of(BuildConfig, "require_poses"),
     require_tags: Annotated[
-        bool, typer.Option("--require-tags", help="Fail if objects cannot be tagged.")
-    ] = False,
+        bool, described(BuildConfig, "require_tags", "--require-tags")
+    ] = default_of(BuildConfig, "require_tags"),
     model: ModelOption = None,
-    device: DeviceOption = "cpu",
-    scenario: Annotated[
-        str, typer.Option("--scenario", "-s", help="Scenario of the DOM build makes.")
-    ] = "semi-routine",
-    steps: StepsOption = 30,
-    episodes: EpisodesOption = 20,
-    seed: Annotated[int, typer.Option("--seed", help="Base seed of the episodes.")] = 0,
-    force: Annotated[
-        bool, typer.Option("--force", help="Redo every stage, even where nothing changed.")
-    ] = False,
+    device: DeviceOption = default_of(TagConfig, "device"),
+    scenario: Annotated[str, described(BuildConfig, "scenario", "--scenario", "-s")] = default_of(
+        BuildConfig, "scenario"
+    ),
+    steps: StepsOption = default_of(DomifyConfig, "steps"),
+    episodes: EpisodesOption = default_of(DomifyConfig, "episodes"),
+    seed: Annotated[int, described(DomifyConfig, "seed", "--seed")] = default_of(
+        DomifyConfig, "seed"
+    ),
+    force: Annotated[bool, described(BuildConfig, "force", "--force")] = default_of(
+        BuildConfig, "force"
+    ),
     as_json: JsonOption = False,
 ) -> None:
     """Photos -> DOM: ingest, (poses), tag, domify; resumable, redoing only what changed."""
@@ -136,28 +151,23 @@ def build(
 def poses(
     revision: Annotated[str | None, revision_argument("place")] = None,
     matcher: Annotated[
-        str,
-        typer.Option(
-            "--matcher", help="exhaustive (small captures) or sequential (ordered captures)."
-        ),
-    ] = "exhaustive",
+        str, described(PosesConfig, "matcher", "--matcher", extra=_choices(Matcher))
+    ] = default_of(PosesConfig, "matcher"),
     max_image_size: Annotated[
-        int, typer.Option("--max-image-size", help="Long side for SIFT extraction, px.")
-    ] = 1600,
-    threads: Annotated[int, typer.Option("--threads", help="CPU threads; -1 uses all.")] = -1,
+        int, described(PosesConfig, "max_image_size", "--max-image-size")
+    ] = default_of(PosesConfig, "max_image_size"),
+    threads: Annotated[int, described(PosesConfig, "threads", "--threads")] = default_of(
+        PosesConfig, "threads"
+    ),
     min_shared_points: Annotated[
-        int,
-        typer.Option("--min-shared-points", help="3D points two nodes must share to be linked."),
-    ] = 15,
-    overlap: Annotated[
-        int, typer.Option("--overlap", help="sequential: photos matched ahead of each one.")
-    ] = 10,
+        int, described(PosesConfig, "min_shared_points", "--min-shared-points")
+    ] = default_of(PosesConfig, "min_shared_points"),
+    overlap: Annotated[int, described(PosesConfig, "sequential_overlap", "--overlap")] = default_of(
+        PosesConfig, "sequential_overlap"
+    ),
     camera_mode: Annotated[
-        str,
-        typer.Option(
-            "--camera-mode", help="per-folder, per-camera-model or single set of intrinsics."
-        ),
-    ] = "per-folder",
+        str, described(PosesConfig, "camera_mode", "--camera-mode", extra=_choices(CameraMode))
+    ] = default_of(PosesConfig, "camera_mode"),
     force: Annotated[bool, typer.Option("--force", help="Reconstruct again.")] = False,
     workspace: WorkspaceOption = None,
     as_json: JsonOption = False,
@@ -168,8 +178,8 @@ def poses(
     from real2sim import workspace as workspaces
     from real2sim.console import ImageProgress
 
-    check_choice("--matcher", matcher, ("exhaustive", "sequential"))
-    check_choice("--camera-mode", camera_mode, ("per-folder", "per-camera-model", "single"))
+    check_choice("--matcher", matcher, get_args(Matcher))
+    check_choice("--camera-mode", camera_mode, get_args(CameraMode))
     found = workspaces.discover(workspace)
     parent = found.resolve_revision(revision or "head")
     config = recovery.PosesConfig(
@@ -189,15 +199,19 @@ def poses(
 def tag(
     revision: Annotated[str | None, revision_argument("tag")] = None,
     model: ModelOption = None,
-    device: DeviceOption = "cpu",
-    imgsz: Annotated[int, typer.Option("--imgsz", help="Inference size, px.")] = 640,
-    conf: Annotated[float, typer.Option("--conf", help="Minimum detection confidence.")] = 0.25,
-    iou: Annotated[float, typer.Option("--iou", help="NMS IoU threshold.")] = 0.7,
+    device: DeviceOption = default_of(TagConfig, "device"),
+    imgsz: Annotated[int, described(TagConfig, "imgsz", "--imgsz")] = default_of(
+        TagConfig, "imgsz"
+    ),
+    conf: Annotated[float, described(TagConfig, "conf", "--conf")] = default_of(TagConfig, "conf"),
+    iou: Annotated[float, described(TagConfig, "iou", "--iou")] = default_of(TagConfig, "iou"),
     classes: Annotated[
         str | None,
-        typer.Option("--classes", help="Only these classes, e.g. 'cup,bottle,chair'."),
+        described(TagConfig, "classes", "--classes", extra="E.g. --classes cup,bottle,chair."),
     ] = None,
-    batch: Annotated[int, typer.Option("--batch", help="Images per inference call.")] = 8,
+    batch: Annotated[int, described(TagConfig, "batch", "--batch")] = default_of(
+        TagConfig, "batch"
+    ),
     previews: Annotated[
         bool, typer.Option("--previews", help="Write each image with its boxes to previews/.")
     ] = False,
@@ -221,7 +235,7 @@ def tag(
         imgsz=imgsz,
         conf=conf,
         iou=iou,
-        classes=comma_list(classes),
+        classes=comma_list(classes, "--classes"),
         batch=batch,
     )
     with ImageProgress("tag") as progress:
@@ -233,31 +247,35 @@ def tag(
 
 @command("Pipeline")
 def composite(
-    object_name: Annotated[
-        str, typer.Option("--object", help="The portable object to paste into the photos.")
-    ],
+    object_name: Annotated[str, described(CompositeConfig, "object", "--object")],
     cutout: Annotated[
         Path | None,
-        typer.Option(
+        described(
+            CompositeConfig,
+            "cutout",
             "--cutout",
-            help="An RGBA PNG of the object, or a photo of it (segmented with GrabCut) "
-            "\\[default: objects/<name>/*.png in the workspace, else the capture's own views].",
+            extra="The asset folder is objects/<name>/*.png in the workspace.",
             show_default=False,
         ),
     ] = None,
     box: Annotated[
-        str | None,
-        typer.Option("--box", help="With a photo --cutout: the object's box x1,y1,x2,y2."),
+        str | None, described(CompositeConfig, "box", "--box", extra="E.g. --box 10,20,200,260.")
     ] = None,
     nodes: Annotated[
-        str | None, typer.Option("--nodes", help="Only these nodes, e.g. 'desk,sofa'.")
+        str | None, described(CompositeConfig, "nodes", "--nodes", extra="E.g. --nodes desk,sofa.")
     ] = None,
-    per_node: Annotated[int, typer.Option("--per-node", help="Composites per node.")] = 2,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of placement and jitter.")] = 0,
-    blend: Annotated[
-        str, typer.Option("--blend", help="alpha (feathered) or poisson (cv2.seamlessClone).")
-    ] = "alpha",
-    no_shadow: Annotated[bool, typer.Option("--no-shadow", help="No soft contact shadow.")] = False,
+    per_node: Annotated[int, described(CompositeConfig, "per_node", "--per-node")] = default_of(
+        CompositeConfig, "per_node"
+    ),
+    seed: Annotated[int, described(CompositeConfig, "seed", "--seed")] = default_of(
+        CompositeConfig, "seed"
+    ),
+    blend: Annotated[str, described(CompositeConfig, "blend", "--blend")] = default_of(
+        CompositeConfig, "blend"
+    ),
+    no_shadow: Annotated[
+        bool, described(CompositeConfig, "shadow", "--no-shadow", extra="--no-shadow turns it off.")
+    ] = not default_of(CompositeConfig, "shadow"),
     workspace: WorkspaceOption = None,
     as_json: JsonOption = False,
 ) -> None:
@@ -272,7 +290,7 @@ def composite(
         object=object_name,
         cutout=cutout,
         box=parse_box(box),
-        nodes=comma_list(nodes),
+        nodes=comma_list(nodes, "--nodes"),
         per_node=per_node,
         seed=seed,
         blend=blend,  # type: ignore[arg-type]
@@ -295,28 +313,27 @@ def domify(
     ] = None,
     scenario: Annotated[
         str,
-        typer.Option(
+        described(
+            DomifyConfig,
+            "scenario",
             "--scenario",
             "-s",
-            help="static, random, semi-routine or routine; or per object, "
-            "e.g. 'mug=routine,phone=random' (add a bare scenario for the other objects).",
+            extra="One of static, random, semi-routine or routine; or per object, e.g. "
+            "'mug=routine,phone=random' (add a bare scenario for the other objects).",
         ),
-    ] = "semi-routine",
+    ] = str(default_of(DomifyConfig, "scenario")),
     objects: Annotated[
-        str | None,
-        typer.Option(
-            "--objects", help="Comma-separated objects (default: the paper's 21, or the habits')."
-        ),
+        str | None, described(DomifyConfig, "objects", "--objects", extra="Comma-separated.")
     ] = None,
     habits: Annotated[
         Path | None,
         typer.Option("--habits", help="YAML/JSON file: your objects and where each one lives."),
     ] = None,
-    steps: StepsOption = 30,
-    episodes: EpisodesOption = 20,
-    seed: Annotated[
-        int, typer.Option("--seed", help="Episode e uses seed+e (routine: seed+1 always).")
-    ] = 0,
+    steps: StepsOption = default_of(DomifyConfig, "steps"),
+    episodes: EpisodesOption = default_of(DomifyConfig, "episodes"),
+    seed: Annotated[int, described(DomifyConfig, "seed", "--seed")] = default_of(
+        DomifyConfig, "seed"
+    ),
     output: Annotated[
         Path | None,
         typer.Option(
@@ -339,7 +356,7 @@ def domify(
     config = stage.DomifyConfig(
         scenario=default_scenario,
         object_scenarios=per_object,
-        objects=comma_list(objects),
+        objects=comma_list(objects, "--objects"),
         habits=stage.read_habits(habits) if habits else None,
         steps=steps,
         episodes=episodes,

@@ -4,19 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args
 
 from real2sim.errors import InputError
+from real2sim.pipeline import Progress as Progress  # the one definition, re-exported
 from real2sim.rooms import object_id
 
 Blend = Literal["alpha", "poisson"]
 BLENDS: tuple[str, ...] = get_args(Blend)
 Resolution = Literal["original", "working"]
 RESOLUTIONS: tuple[str, ...] = get_args(Resolution)
-Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)

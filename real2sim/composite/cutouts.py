@@ -80,18 +80,17 @@ def find_cutouts(
 def missing_cutout(name: str, classes: Sequence[str], assets_dir: Path | None) -> InputError:
     """The error for an object no source has a picture of: the three ways to give one."""
     folder = (Path(assets_dir) / name) if assets_dir is not None else Path("objects") / name
-    coco = OBJECT_CLASSES.get(name)
-    if coco:
-        capture = (
-            f"(3) photograph it in place: the capture has no usable detection of "
-            f"{'/'.join(coco)} (confident, not hidden, not cut by the frame), so add photos "
-            "that show it clearly and run 'real2sim tag' again"
-        )
-    else:
-        capture = (
-            f"(3) the capture's own detections: {name!r} is not a class the detector knows "
-            f"(looked for {'/'.join(classes)}), so this needs (1) or (2)"
-        )
+    # Whether the detector knows the class is not known here (the tags do not list the
+    # model's classes): name the classes looked for and let the user judge.
+    known = name in OBJECT_CLASSES
+    looked_for = "/".join(OBJECT_CLASSES.get(name) or classes)
+    capture = (
+        f"(3) photograph it in place: the capture has no usable detection of {looked_for} "
+        "(confident, not hidden, not cut by the frame), so add photos that show it clearly and "
+        "run 'real2sim tag' again"
+    )
+    if not known:
+        capture += f" (only if {looked_for!r} is a class of your detector, e.g. COCO's cup)"
     return InputError(
         f"no picture of the object {name!r}. Give one of: (1) --cutout PATH, an RGBA PNG of it "
         f"or a photo of it (with --box x1,y1,x2,y2 around it); (2) PNG files in {folder}/; "

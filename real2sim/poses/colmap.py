@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, cast
 
 from real2sim import documents
 from real2sim.errors import PoseError
+from real2sim.pipeline import Progress
 from real2sim.poses.cameras import CAMERA_MODEL, _CameraGroup, _Photo
 from real2sim.poses.geometry import camera_centre
 from real2sim.poses.report import LIKELY_CAUSES, WHAT_TO_TRY
@@ -23,7 +24,6 @@ if TYPE_CHECKING:
 
     from real2sim.poses.stage import PosesConfig
 
-Progress = Callable[[int, int], None]
 Phase = Callable[[str], None]
 
 

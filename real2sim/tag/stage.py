@@ -166,6 +166,7 @@ def run(
     previews_dir: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     inputs: Sequence[Mapping[str, Any]] | None = None,
+    use_cache: bool = True,
 ) -> TagResult:
     """Tag every image of ``graph_document``'s nodes and return the new documents.
 
@@ -174,7 +175,8 @@ def run(
     ``previews_dir``, when given, receives every image with its boxes drawn. ``progress(done,
     total)`` is called as images complete. ``inputs`` are the ``inputs`` entries describing the
     graph document (its file and sha256); by default, its revision and content hash. The model
-    file is added to them.
+    file is added to them. ``use_cache=False`` runs the model on every image (``--force``);
+    the cache is refreshed with what it finds.
 
     Raises ModelUnavailable (no model), InputError (bad option, unknown class, no working copy
     at all) and DocumentError (not a scene graph).
@@ -201,7 +203,10 @@ def run(
         )
     images = [dataclasses.replace(image, key=_cache_key(image, params)) for image in images]
 
-    found, todo = _look_up_cache(images, cache_dir)
+    if use_cache:
+        found, todo = _look_up_cache(images, cache_dir)
+    else:
+        found, todo = {}, {image.key: image for image in images}
     cached = len(found)
     if progress is not None:
         progress(cached, cached + len(todo))
@@ -259,6 +264,8 @@ class TagStage:
     name: str = "tag"
     folder: str = "tag"
     required: bool = True
+    fresh: bool = False
+    """Run the model on every image, not only those the per-image cache lacks (--force)."""
 
     def params(self, config: TagConfig, inputs: Inputs, out_dir: Path) -> dict[str, Any]:
         _check_config(config)
@@ -290,6 +297,7 @@ class TagStage:
             previews_dir=None,
             progress=progress,
             inputs=[graph.entry()],
+            use_cache=not self.fresh,
         )
         nodes = result.graph_document["graph"]["nodes"]
         figures = {
