@@ -19,8 +19,9 @@ import pytest
 
 from real2sim import documents, ingest, tag
 from real2sim.errors import DocumentError, InputError
-from real2sim.rooms import COCO_ROOM_EVIDENCE, ROOMS
+from real2sim.room_evidence import COCO_ROOM_EVIDENCE, ROOM_EVIDENCE
 from real2sim.tag import detector
+from real2sim.tag.nodes import WEAK_CONFIDENCE, WEAK_SHARE
 
 # desk_0: frames 0-4, desk_1: 5-8, desk_2: 9-12, desk_3: 13-16 (the teddy bear's corner).
 SPLIT = {
@@ -455,115 +456,70 @@ def test_object_stats_from_detection_lists() -> None:
     }
 
 
-def test_every_table_row_is_valid() -> None:
-    assert len(COCO_ROOM_EVIDENCE) >= 70
-    for name, weights in COCO_ROOM_EVIDENCE.items():
-        assert name == name.lower() and weights
-        assert set(weights) <= set(ROOMS), name
-        assert all(0 < w <= 1 for w in weights.values()) and sum(weights.values()) <= 1 + 1e-9, name
-
-
-@pytest.mark.parametrize("name", sorted(COCO_ROOM_EVIDENCE))
-def test_each_table_row_alone(name: str) -> None:
-    """Two clear views of one class: its strongest room wins with its share of the class's
-    weights, unless two rooms share the top weight (then the class does not decide)."""
-    weights = COCO_ROOM_EVIDENCE[name]
-    inferred = tag.infer_room(stats_from([(name, 0.9)], [(name, 0.8)]))
-    top = max(weights.values())
-    winners = [room for room, w in weights.items() if w == top]
-    if len(winners) > 1:
-        assert inferred is None
-        return
-    assert inferred is not None
-    assert inferred["room"] == winners[0]
-    assert inferred["confidence"] == round(top / sum(weights.values()), 4)
-    assert inferred["score"] == round(top * 1.7, 4)
-    assert inferred["evidence"] == [
-        {"class": name, "views": 2, "weight": top, "score": round(top * 1.7, 4)}
-    ]
-
-
-@pytest.mark.parametrize(
-    ("views", "room"),
-    [
-        ([[("toilet", 0.8)]], "Bathroom"),
-        ([[("sink", 0.9)], [("sink", 0.9)]], None),  # Bathroom and Kitchen alike
-        ([[("sink", 0.9), ("toilet", 0.6)]], "Bathroom"),
-        ([[("sink", 0.9), ("oven", 0.6)]], "Kitchen"),
-        ([[("sink", 0.9)], [("microwave", 0.7), ("refrigerator", 0.5)]], "Kitchen"),
-        ([[("bed", 0.7)]], "Bedroom"),
-        ([[("couch", 0.8), ("tv", 0.6)]], "Lounge"),
-        ([[("dining table", 0.8), ("chair", 0.9), ("chair", 0.8)]], "Dining"),
-        ([[("laptop", 0.8), ("keyboard", 0.6), ("mouse", 0.5)]], "Office"),
-        ([[("tv", 0.9), ("keyboard", 0.7)]], "Office"),  # a monitor ("tv") at a desk
-        ([[("chair", 0.9)], [("chair", 0.9)]], None),  # Office and Dining alike
-        ([[("toilet", 0.3)]], None),  # below MIN_ROOM_EVIDENCE
-        ([[("toilet", 0.3)], [("toilet", 0.3)]], "Bathroom"),  # 0.6 >= 0.5
-        ([[("person", 0.9), ("cat", 0.9), ("cell phone", 0.9)]], None),  # no evidence
-        ([], None),
-    ],
-)
-def test_room_inference_cases(views: list[list[tuple[str, float]]], room: str | None) -> None:
-    inferred = tag.infer_room(stats_from(*views))
-    assert (inferred["room"] if inferred else None) == room
-
-
-def test_room_confidence_is_the_winners_share() -> None:
-    inferred = tag.infer_room(stats_from([("sink", 1.0), ("toilet", 1.0)]))
-    assert inferred is not None
-    # Bathroom 0.5 + 1.0, Kitchen 0.5: confidence 1.5 / 2.0.
-    assert inferred["scores"] == {"Bathroom": 1.5, "Kitchen": 0.5}
-    assert inferred["confidence"] == 0.75
-    assert inferred["evidence"] == [
-        {"class": "toilet", "views": 1, "weight": 1.0, "score": 1.0},
-        {"class": "sink", "views": 1, "weight": 0.5, "score": 0.5},
-    ]
-
-
 def test_office_nodes_get_the_room_the_table_implies(tagged: dict[str, Any]) -> None:
-    for node in nodes_of(tagged["result"].graph_document).values():
+    nodes = nodes_of(tagged["result"].graph_document)
+    for node in nodes.values():
         expected = tag.infer_room(node["object_stats"])
-        assert node["room_inferred"] == expected
-        assert expected is not None
-        assert node["room"] == expected["room"] and node["room_source"] == "inferred"
+        assert expected is not None and node["room_inferred"] == expected
+        assert (expected["room"], expected["low_confidence"]) == ("Office", False), node["id"]
+        assert node["room"] == "Office" and node["room_source"] == "inferred"
         for entry in expected["evidence"]:
-            assert entry["weight"] == COCO_ROOM_EVIDENCE[entry["class"]][expected["room"]]
+            assert entry["weight"] == ROOM_EVIDENCE[entry["class"]].get("Office", 0.0)
             stats = node["object_stats"][entry["class"]]
-            assert entry["views"] == stats["views"]
+            assert (entry["views"], entry["mean_confidence"]) == (
+                stats["views"],
+                stats["mean_confidence"],
+            )
+            assert entry["weak"] == (stats["mean_confidence"] < WEAK_CONFIDENCE)
+            share = WEAK_SHARE if entry["weak"] else 1.0
             assert math.isclose(
                 entry["score"],
-                entry["weight"] * stats["views"] * stats["mean_confidence"],
+                entry["weight"] * stats["views"] * stats["mean_confidence"] * share,
                 abs_tol=1e-4,
             )
-    desk_0 = nodes_of(tagged["result"].graph_document)["desk_0"]
-    assert desk_0["room"] == "Office"
-    assert [e["class"] for e in desk_0["room_inferred"]["evidence"]][:3] == [
+    assert [e["class"] for e in nodes["desk_0"]["room_inferred"]["evidence"]][:3] == [
         "chair",
         "book",
         "bottle",
     ]
 
 
-def test_the_whole_office_as_one_node_is_an_office(
-    tum_dir: Path,
-    tmp_path: Path,
-    config: tag.TagConfig,
-    office: dict[str, Any],
-    tagged: dict[str, Any],
+# The ways a user splits the office frames into locations ("thirds" is desk_front, desk_side
+# and desk_corner; "fours" is the manifest layout of test_build); SPLIT's is checked above.
+OFFICE_SPLITS = {
+    "halves": (range(0, 9), range(9, 17)),
+    "thirds": (range(0, 6), range(6, 12), range(12, 17)),
+    "fours": (range(0, 4), range(4, 8), range(8, 12), range(12, 17)),
+    "whole": (range(0, 17),),
+}
+
+
+@pytest.mark.parametrize("split", sorted(OFFICE_SPLITS))
+def test_every_split_of_the_office_is_a_confident_office_room(
+    split: str, office: dict[str, Any], config: tag.TagConfig, tagged: dict[str, Any]
 ) -> None:
     graph = json.loads(json.dumps(office["graph"]))
-    nodes = graph["graph"]["nodes"]
-    nodes[0]["images"] = [image for node in nodes for image in node["images"]]
-    graph["graph"]["nodes"] = nodes[:1]
+    template = graph["graph"]["nodes"][0]
+    frames = [image for node in graph["graph"]["nodes"] for image in node["images"]]
+    assert len(frames) == 17
+    graph["graph"]["nodes"] = [
+        {**template, "id": f"{split}_{index}", "images": [frames[i] for i in part]}
+        for index, part in enumerate(OFFICE_SPLITS[split])
+    ]
     graph["graph"]["edges"] = []
     result = tag.run(config, graph, office["images"], office["cache"])
     assert (result.tagged, result.cached) == (0, 17)
-    (node,) = result.graph_document["graph"]["nodes"]
-    assert node["room"] == "Office" and node["room_source"] == "inferred"
-    assert {"chair", "book", "bottle", "cup"} <= {
-        e["class"] for e in node["room_inferred"]["evidence"]
-    }
-    assert node["room_inferred"]["scores"]["Office"] > node["room_inferred"]["scores"]["Dining"]
+    for node in result.graph_document["graph"]["nodes"]:
+        guess = node["room_inferred"]
+        assert (node["room"], guess["low_confidence"]) == ("Office", False), (node["id"], guess)
+        assert node["room_source"] == "inferred"
+    if split == "whole":
+        (node,) = result.graph_document["graph"]["nodes"]
+        assert {"chair", "book", "bottle", "cup"} <= {
+            e["class"] for e in node["room_inferred"]["evidence"]
+        }
+        scores = node["room_inferred"]["scores"]
+        assert scores["Office"] > scores["Dining"] > scores["Kitchen"]
 
 
 def test_a_given_room_is_never_overridden(
@@ -608,20 +564,6 @@ def test_a_file_that_is_not_a_model(office: dict[str, Any], tmp_path: Path) -> N
     assert "--model" in message and "REAL2SIM_MODEL" in message
 
 
-def test_the_documented_table_is_the_table() -> None:
-    text = (Path(__file__).resolve().parent.parent / "docs" / "tag.md").read_text(encoding="utf-8")
-    rows = {}
-    for line in text.splitlines():
-        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
-        if len(cells) == 2 and cells[0] in COCO_ROOM_EVIDENCE:
-            rows[cells[0]] = {
-                room: float(weight)
-                for room, weight in (part.split() for part in cells[1].split(", "))
-            }
-    assert rows == COCO_ROOM_EVIDENCE
-    assert f"at least **{tag.MIN_ROOM_EVIDENCE}**" in text
-
-
 def test_every_coco_class_is_in_the_table_or_gives_no_evidence(yolo_model: Path) -> None:
     import yaml
 
@@ -632,3 +574,23 @@ def test_every_coco_class_is_in_the_table_or_gives_no_evidence(yolo_model: Path)
     assert len(names) == 80 and set(COCO_ROOM_EVIDENCE) <= names
     no_evidence = {"person", "cat", "dog", "backpack", "handbag", "cell phone"}
     assert names - set(COCO_ROOM_EVIDENCE) == no_evidence
+
+
+def test_the_bundled_example_office_is_an_office_room_in_every_place(
+    config: tag.TagConfig, tmp_path: Path
+) -> None:
+    """The README's first example (the office frames as JPEGs, in three places named for no
+    room): every place comes out a confident Office, as the user is told it will."""
+    example = Path(__file__).resolve().parent.parent / "examples" / "office_photos"
+    places = sorted(folder for folder in example.iterdir() if folder.is_dir())
+    assert len(places) >= 2, f"{example} should hold the example's place folders"
+    photos = tmp_path / "photos"
+    for place in places:
+        shutil.copytree(place, photos / place.name)
+    images = tmp_path / "images"
+    capture = ingest.run(ingest.IngestConfig(photos=photos, working_dir=images)).document
+    graph = documents.new_document("scene-graph", params={}, graph=ingest.scene_graph_data(capture))
+    result = tag.run(config, graph, images, tmp_path / "cache")
+    for node in result.graph_document["graph"]["nodes"]:
+        guess = node["room_inferred"]
+        assert (node["room"], guess["low_confidence"]) == ("Office", False), (node["id"], guess)

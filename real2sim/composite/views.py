@@ -12,6 +12,7 @@ from real2sim import documents
 from real2sim.composite.config import CompositeConfig
 from real2sim.errors import InputError
 from real2sim.imaging import read_upright
+from real2sim.photos import image_entries
 
 if TYPE_CHECKING:
     import numpy as np
@@ -34,16 +35,6 @@ class View:
     """"original" or "working": which picture ``pixels`` came from."""
     read_file: str = ""
     """The file ``pixels`` were read from."""
-
-
-def _image_entries(node: Mapping[str, Any]) -> list[dict[str, Any]]:
-    entries: list[dict[str, Any]] = []
-    for entry in node.get("images") or ():
-        if isinstance(entry, str):
-            entries.append({"path": entry, "working_copy": entry})
-        elif isinstance(entry, Mapping):
-            entries.append(dict(entry))
-    return entries
 
 
 def _chosen_nodes(node_ids: list[str], wanted: Sequence[str] | None) -> set[str]:
@@ -77,7 +68,7 @@ def collect_views(
         node_id = str(node["id"])
         if node_id not in chosen:
             continue
-        for entry in _image_entries(node):
+        for entry in image_entries(node):
             if entry.get("synthetic"):
                 continue
             path = str(entry.get("path") or entry.get("working_copy") or "")

@@ -1,8 +1,10 @@
-"""Decoding one photo: which formats may open, the full decode, and why a file does not decode."""
+"""Decoding one photo (which formats may open, the full decode, why a file does not decode), and
+telling whether a working copy is still what decoding made."""
 
 from __future__ import annotations
 
 import io
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -12,7 +14,14 @@ from PIL import Image
 from real2sim.imaging import pillow_open
 from real2sim.ingest.exif import exif_summary
 from real2sim.ingest.rejections import Reason
-from real2sim.ingest.working_copy import working_pixels, working_size
+from real2sim.ingest.working_copy import (
+    SIXTEEN_BIT_MODES,
+    STRETCHED_MODES,
+    encoded,
+    stretched,
+    working_pixels,
+    working_size,
+)
 
 # What Pillow may open. A closed list, because some of Pillow's readers hand the file to
 # external programs (EPS runs Ghostscript) and others (GIF, ICO, PSD) are not photos.
@@ -62,20 +71,20 @@ def photo_formats() -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class Decoded:
-    """One photo, decoded: what it is, and what its working copy is made of."""
+    """One photo, decoded: what it is, and its working copy's bytes."""
 
     format: str
     stored_size: tuple[int, int]
     """Width and height as stored, before EXIF orientation."""
     exif: dict[str, Any]
-    working: Image.Image | bytes
-    """The working copy's pixels, or the original bytes when they can serve unchanged."""
+    working: bytes
+    """The working copy: the original bytes when they can serve unchanged, else re-encoded."""
     extension: str
 
 
 def decode_photo(data: bytes, max_size: int) -> Decoded:
-    """Decode ``data`` once, fully (which is what finds truncation), and make the working copy's
-    pixels. Raises whatever Pillow raises for a bad file."""
+    """Decode ``data`` once, fully (which is what finds truncation), and make the working copy.
+    Raises whatever Pillow raises for a bad file."""
     image: Image.Image = pillow_open()(io.BytesIO(data), formats=photo_formats())
     image_format = str(image.format)
     stored_size = image.size
@@ -86,22 +95,49 @@ def decode_photo(data: bytes, max_size: int) -> Decoded:
     image.load()
     # Read after load(): a PNG may keep its EXIF chunk after the image data.
     exif = exif_summary(image)
-    working = image
+    working = stretched(image) if image.mode in STRETCHED_MODES else image
     if working.size != target:
-        working = working.resize(target, Image.Resampling.LANCZOS, reducing_gap=2.0)
+        # Pillow's reduce() (the first, cheap part of a reducing_gap resize) has no 16-bit mode.
+        gap = None if working.mode in SIXTEEN_BIT_MODES else 2.0
+        working = working.resize(target, Image.Resampling.LANCZOS, reducing_gap=gap)
     if exif["orientation"] in _UPRIGHT:
         working = working.transpose(_UPRIGHT[exif["orientation"]])
     working, extension = working_pixels(working)
     if working is image and target == stored_size and image_format in ("JPEG", "PNG"):
         # Nothing to change: the original bytes are the best working copy (no re-encoding).
         return Decoded(
-            image_format,
-            stored_size,
-            exif,
-            data,
-            "jpg" if image_format == "JPEG" else "png",
+            image_format, stored_size, exif, data, "jpg" if image_format == "JPEG" else "png"
         )
-    return Decoded(image_format, stored_size, exif, working, extension)
+    return Decoded(image_format, stored_size, exif, encoded(working, extension), extension)
+
+
+def may_be_original_bytes(record: Mapping[str, Any]) -> bool:
+    """Whether decode_photo may have kept the original's bytes as ``record``'s working copy:
+    an upright JPEG or PNG small enough, stored as itself (its pixel mode is not recorded)."""
+    extension = {"JPEG": ".jpg", "PNG": ".png"}.get(str(record["format"]))
+    size = (record["width"], record["height"])
+    return (
+        extension is not None
+        and str(record["working_copy"]).endswith(extension)
+        and size == (record["working_width"], record["working_height"])
+        and record["exif"]["orientation"] not in _UPRIGHT
+    )
+
+
+def is_whole_picture(data: bytes, size: tuple[int, int]) -> bool:
+    """``data`` is a whole JPEG or PNG of ``size``, checked without decoding the pixels (a
+    fraction of a millisecond): its header reads, a PNG's chunk checksums all hold, a JPEG
+    ends with its end-of-image marker. What finds a working copy cut short or overwritten."""
+    try:
+        with pillow_open()(io.BytesIO(data), formats=("JPEG", "PNG")) as image:
+            if image.size != size:
+                return False
+            if image.format == "PNG":
+                image.verify()  # the CRC of every chunk, the pixel data's included
+                return True
+    except Exception:  # Pillow raises many kinds for bytes it cannot read
+        return False
+    return data.endswith(b"\xff\xd9")
 
 
 def unidentified_reason(data: bytes) -> tuple[Reason, str]:

@@ -20,6 +20,8 @@ from real2sim import documents
 from real2sim.ingest.decode import (
     decode_failure_reason,
     decode_photo,
+    is_whole_picture,
+    may_be_original_bytes,
     photo_formats,
     unidentified_reason,
 )
@@ -45,6 +47,8 @@ class Outcome:
     """The file was read this run."""
     reused: bool
     """The record or rejection came from the previous document."""
+    warnings: tuple[str, ...] = ()
+    """What this run repaired for the file (a working copy made again)."""
 
     @property
     def path(self) -> str:
@@ -96,7 +100,7 @@ class _Context:
             if wanted != (record["working_width"], record["working_height"]):
                 return False
             copy = self.working_dir / str(record["working_copy"])
-            return copy.is_file() and copy.stat().st_size > 0
+            return copy.is_file() and _still_serves(copy.read_bytes(), record)
         except (KeyError, TypeError, ValueError, OSError):
             return False
 
@@ -134,6 +138,20 @@ class _Context:
         if reusable:
             return Outcome(None, {**entry, "node": candidate.node}, read=False, reused=True)
         return None
+
+
+def _still_serves(copy: bytes, record: Mapping[str, Any]) -> bool:
+    """The working copy's bytes are still what ingestion made: the original's own bytes (the
+    sha256 the capture records), or a whole picture of the recorded size.
+
+    The capture records no hash for a re-encoded copy, so a JPEG changed inside but still
+    whole is only found when the photo is read again (``build --force``). A copy that may be
+    the original's bytes and does not hash like them is read again too: decoding the photo
+    tells whether it was re-encoded after all (a greyscale JPEG) or damaged.
+    """
+    if may_be_original_bytes(record):
+        return hashlib.sha256(copy).hexdigest() == record["sha256"]
+    return is_whole_picture(copy, (int(record["working_width"]), int(record["working_height"])))
 
 
 def _rejected(
@@ -209,7 +227,12 @@ def _decode(candidate: Candidate, data: bytes, mtime_ns: int, context: _Context)
         width, height = height, width
     working_width, working_height = working_size(width, height, context.max_size)
     relative = f"{sha256[:2]}/{sha256}-{working_width}x{working_height}.{decoded.extension}"
-    write_working_copy(context.working_dir / relative, decoded.working, decoded.extension)
+    warnings: tuple[str, ...] = ()
+    if write_working_copy(context.working_dir / relative, decoded.working):
+        warnings = (
+            f"{path}: its working copy {relative} did not hold what the photo gives (it was "
+            "changed after it was made, or made by another Pillow version); made it again.",
+        )
     record = {
         "path": path,
         "node": node,
@@ -225,7 +248,7 @@ def _decode(candidate: Candidate, data: bytes, mtime_ns: int, context: _Context)
         "working_height": working_height,
         "scale": working_scale(width, height, context.max_size),
     }
-    return Outcome(record, None, read=True, reused=False)
+    return Outcome(record, None, read=True, reused=False, warnings=warnings)
 
 
 def examine_all(

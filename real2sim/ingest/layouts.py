@@ -11,7 +11,8 @@ from typing import Any
 from real2sim.errors import InputError
 from real2sim.ingest.manifest import MANIFEST_NAMES
 from real2sim.ingest.names import inside, natural_key, node_id_of, plural
-from real2sim.ingest.walk import SYSTEM_FILES, Candidate, Plan, Walker
+from real2sim.ingest.rejections import Reason, rejection_entry
+from real2sim.ingest.walk import SYSTEM_FILES, Candidate, Plan, Walker, name_problem, shown_path
 from real2sim.rooms import room_from_name
 
 # Extensions that mark a file as meant to be a photo. They decide only which loose files at the
@@ -110,10 +111,47 @@ def _matches(pattern: str, base: str, photos: str, where: str) -> list[tuple[str
     return sorted(found)
 
 
+def _refusal(target: str, photos_real: str, walker: Walker) -> str | None:
+    """Why a file or folder the manifest names cannot be read as part of the capture: a name
+    that is not one line of UTF-8, or a link that resolves outside the photo folder."""
+    problem = name_problem(walker.relative(target))
+    if problem is not None:
+        return problem
+    real = os.path.realpath(target)
+    if not inside(real, photos_real):
+        # The lexical check in _matches passed: a symbolic link on the way leads out.
+        return (
+            f"a symbolic link leads it to {real}, outside the photo folder; images must lie "
+            "inside it (copy the photo into the folder instead)"
+        )
+    return None
+
+
+def _admit(candidate: Candidate, photos_real: str, walker: Walker, plan: Plan) -> None:
+    """``candidate`` onto the plan's files to examine, or, when it cannot be read, its
+    rejection (with the reason) onto the plan's rejections."""
+    problem = _refusal(candidate.absolute, photos_real, walker)
+    if problem is None:
+        plan.candidates.append(candidate)
+        return
+    plan.rejected.append(
+        rejection_entry(shown_path(candidate.path), candidate.node, Reason.UNREADABLE, problem)
+    )
+
+
+def _listed(target: str, node: str, photos_real: str, walker: Walker) -> list[Candidate]:
+    """The files ``target`` names: every file below a folder, or the file itself. A folder
+    that cannot be read is one candidate, which _refusal then rejects."""
+    if os.path.isdir(target) and _refusal(target, photos_real, walker) is None:
+        return list(walker.files_under(target, node))
+    return [Candidate(walker.relative(target), node, target)]
+
+
 def plan_manifest(photos: str, manifest: Mapping[str, Any], walker: Walker, plan: Plan) -> None:
     """Layout B: the manifest's nodes claim files by path or glob pattern."""
     file = manifest["file"]
     base = os.path.dirname(os.path.abspath(file))
+    photos_real = os.path.realpath(photos)
     claimed: dict[str, tuple[str, str]] = {}  # path -> (node, field that claimed it)
     for node in sorted(manifest["nodes"], key=natural_key):
         plan.nodes.append(node)
@@ -126,17 +164,12 @@ def plan_manifest(photos: str, manifest: Mapping[str, Any], walker: Walker, plan
                     continue
                 if not exact and Path(target).name.casefold() in SYSTEM_FILES:
                     continue
-                found = (
-                    walker.files_under(target, node)
-                    if os.path.isdir(target)
-                    else [Candidate(walker.relative(target), node, target)]
-                )
-                for candidate in found:
+                for candidate in _listed(target, node, photos_real, walker):
                     matched += 1
                     owner = claimed.get(candidate.path)
                     if owner is None:
                         claimed[candidate.path] = (node, field_name)
-                        plan.candidates.append(candidate)
+                        _admit(candidate, photos_real, walker, plan)
                     elif owner[0] != node:
                         raise InputError(
                             f"{where}: {candidate.path!r} is already assigned by {owner[1]}; "

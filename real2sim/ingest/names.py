@@ -36,6 +36,28 @@ def printable(name: str) -> str:
     return os.fsencode(name).decode("utf-8", "replace")
 
 
+# Characters that break a name across lines or move the cursor: control characters (newline,
+# tab, escape, ...) and the Unicode line and paragraph separators.
+_LINE_BREAKING = frozenset({"Cc", "Zl", "Zp"})
+
+
+def control_characters(name: str) -> str:
+    """The control characters in ``name``, each spelled as an escape ("\\n"); "" when none."""
+    found = dict.fromkeys(ch for ch in name if unicodedata.category(ch) in _LINE_BREAKING)
+    return "".join(_escaped(ch) for ch in found)
+
+
+def visible(name: str) -> str:
+    """``name`` on one line: each control character spelled as an escape ("a\\nb")."""
+    return "".join(
+        _escaped(ch) if unicodedata.category(ch) in _LINE_BREAKING else ch for ch in name
+    )
+
+
+def _escaped(character: str) -> str:
+    return character.encode("unicode_escape").decode("ascii")
+
+
 def plural(count: int, word: str) -> str:
     return f"{count} {word}" if count == 1 else f"{count} {word}s"
 

@@ -58,7 +58,8 @@ class IngestResult:
     document: dict[str, Any]
     """The capture document (format real2sim/capture)."""
     warnings: tuple[str, ...]
-    """The document's warnings: rejected files, chained edges, unassigned photos, ..."""
+    """The document's warnings (rejected files, chained edges, unassigned photos, ...), then
+    what the run repaired (working copies made again), which the document does not keep."""
     processed: int
     """Files read this run (hashed and decoded, whether accepted or rejected)."""
     reused: int
@@ -69,7 +70,13 @@ def _load_manifest(
     config: IngestConfig, photos: str
 ) -> tuple[dict[str, Any] | None, str | None, list[dict[str, Any]]]:
     """The manifest (with "file", its path for messages), its path as recorded, its input."""
-    path = config.manifest if config.manifest is not None else find_manifest(config.photos)
+    try:
+        path = config.manifest if config.manifest is not None else find_manifest(config.photos)
+    except OSError as error:  # a folder that may be listed but not searched (no x permission)
+        raise InputError(
+            f"{config.photos}: cannot look inside the folder ({error.strerror or error}); "
+            "check its permissions."
+        ) from None
     if path is None:
         return None, None, []
     manifest = read_manifest(path)
@@ -165,7 +172,9 @@ def run(
     )
     processed = sum(outcome.read for outcome in outcomes)
     reused = sum(outcome.reused for outcome in outcomes)
-    return IngestResult(document, tuple(warn), processed=processed, reused=reused)
+    # Repairs are news about this run, not about the photos: the document stays the same.
+    repaired = [warning for outcome in outcomes for warning in outcome.warnings]
+    return IngestResult(document, (*warn, *repaired), processed=processed, reused=reused)
 
 
 # --------------------------------------------------------------------------- the stage interface

@@ -8,7 +8,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from real2sim.ingest.names import inside, is_utf8, natural_key, printable
+from real2sim.ingest.names import (
+    control_characters,
+    inside,
+    is_utf8,
+    natural_key,
+    printable,
+    visible,
+)
 from real2sim.ingest.rejections import Reason, rejection_entry
 
 # Operating-system litter that is not hidden by name; skipped like hidden files.
@@ -40,6 +47,25 @@ class Plan:
     warnings: list[str] = field(default_factory=list)
     skipped: int = 0
     """Hidden, system and ignored entries left out."""
+
+
+def name_problem(path: str) -> str | None:
+    """Why a file or folder name cannot be part of a capture, or None when it can.
+
+    Capture paths are UTF-8 text on one line (the capture schema's path pattern refuses a
+    newline), so a name with undecodable bytes or a control character is rejected, not read.
+    """
+    if not is_utf8(path):
+        return "its name is not valid UTF-8 text; rename it"
+    found = control_characters(path)
+    if found:
+        return f"its name holds a control character ({found}); rename it"
+    return None
+
+
+def shown_path(path: str) -> str:
+    """``path`` as a rejection records it: valid UTF-8, on one line."""
+    return visible(printable(path))
 
 
 class Walker:
@@ -91,14 +117,12 @@ class Walker:
             if self._skips(entry):
                 self.plan.skipped += report
                 continue
-            if not is_utf8(entry.name):
+            problem = name_problem(entry.name)
+            if problem is not None:
                 if report:
                     self.plan.rejected.append(
                         rejection_entry(
-                            printable(self.relative(entry.path)),
-                            node,
-                            Reason.UNREADABLE,
-                            "its name is not valid UTF-8 text; rename it",
+                            shown_path(self.relative(entry.path)), node, Reason.UNREADABLE, problem
                         )
                     )
                 continue

@@ -1,9 +1,9 @@
 """``real2sim show``: draw a scene graph or a DOM at one (episode, timestep) as an image.
 
 Nodes are drawn where they are (top-down) when every node has a position, else on a seeded
-spring layout; they are coloured by room. For a DOM, a ring on a node marks the portable objects
-there (bigger for more objects) and a label names them. The output is deterministic: the same
-document and arguments give the same file.
+spring layout (networkx's below 500 nodes, a numpy one above); they are coloured by room. For
+a DOM, a ring on a node marks the portable objects there (bigger for more objects) and a label
+names them. The output is deterministic: the same document and arguments give the same file.
 """
 
 from __future__ import annotations
@@ -66,6 +66,11 @@ LABEL_NAMES = 2
 # Node ids are written beside nodes only for small graphs with short ids (not MP3D's 32 hex).
 NODE_ID_MAX_NODES = 30
 NODE_ID_MAX_LENGTH = 20
+
+# From this many nodes networkx's spring layout needs scipy; show lays them out itself.
+SPRING_LAYOUT_MAX_NODES = 500
+_LAYOUT_BLOCK = 256  # nodes whose repulsion is summed at once
+_LAYOUT_WORK = 100_000_000  # node pairs over all iterations: seconds of numpy
 
 
 def draw(document: Mapping[str, Any], output: Path, *, episode: int = 1, timestep: int = 1) -> Path:
@@ -137,8 +142,9 @@ def node_positions(graph: nx.Graph) -> tuple[Positions, tuple[str, str]]:
     """Where to draw each node: (horizontal, vertical, height) and the two axis labels.
 
     Top-down from the nodes' ``position`` when every node has one (dropping the axis that
-    ``graph.graph["up_axis"]`` names, z by default); otherwise a spring layout (seed 0), whose
-    axes mean nothing, so their labels are empty. Height orders drawing so upper floors lie on
+    ``graph.graph["up_axis"]`` names, z by default); otherwise a spring layout (seed 0:
+    networkx's, or from SPRING_LAYOUT_MAX_NODES nodes on, _force_layout, which needs no scipy),
+    whose axes mean nothing, so their labels are empty. Height orders drawing so upper floors lie on
     top.
     """
     import networkx as nx
@@ -167,8 +173,47 @@ def node_positions(graph: nx.Graph) -> tuple[Positions, tuple[str, str]]:
             for node in graph
         }
         return positions, (labels[0], labels[1])
-    layout = nx.spring_layout(graph, seed=0, weight=None) if len(graph) else {}
+    if len(graph) >= SPRING_LAYOUT_MAX_NODES:
+        layout = _force_layout(graph)
+    else:
+        layout = nx.spring_layout(graph, seed=0, weight=None) if len(graph) else {}
     return {node: (float(xy[0]), float(xy[1]), 0.0) for node, xy in layout.items()}, ("", "")
+
+
+def _force_layout(graph: nx.Graph, seed: int = 0) -> dict[Any, Any]:
+    """A seeded Fruchterman-Reingold layout in numpy alone, for graphs that networkx would lay
+    out with scipy (500 nodes and more; scipy is not a dependency of real2sim).
+
+    Repulsion is summed a block of nodes at a time, so memory stays a few MB; iterations
+    shrink for big graphs so that a layout takes seconds, not minutes.
+    """
+    import numpy as np
+
+    nodes = list(graph)
+    count = len(nodes)
+    index = {node: i for i, node in enumerate(nodes)}
+    edges = np.array([(index[a], index[b]) for a, b in graph.edges() if a != b], dtype=np.int64)
+    edges = edges.reshape(-1, 2)
+    positions = np.random.default_rng(seed).random((count, 2), dtype=np.float32)
+    ideal = 1.0 / np.sqrt(count)  # the distance between neighbours that forces balance
+    iterations = int(np.clip(_LAYOUT_WORK // count**2, 3, 150))
+    step = 0.1  # the largest move, cooling linearly to nothing
+    for iteration in range(iterations):
+        move = np.zeros_like(positions)
+        for start in range(0, count, _LAYOUT_BLOCK):
+            block = positions[start : start + _LAYOUT_BLOCK]
+            delta = block[:, None, :] - positions[None, :, :]
+            squared = np.maximum(np.einsum("ijk,ijk->ij", delta, delta), 1e-4)
+            move[start : start + _LAYOUT_BLOCK] = np.einsum("ijk,ij->ik", delta, ideal**2 / squared)
+        pull = positions[edges[:, 0]] - positions[edges[:, 1]]
+        pull *= np.linalg.norm(pull, axis=-1, keepdims=True) / ideal
+        np.add.at(move, edges[:, 0], -pull)
+        np.add.at(move, edges[:, 1], pull)
+        length = np.maximum(np.linalg.norm(move, axis=-1, keepdims=True), 0.01)
+        positions += move * (step * (1 - iteration / iterations) / length)
+    positions -= positions.mean(axis=0)
+    positions /= max(float(np.abs(positions).max()), 1e-12)
+    return dict(zip(nodes, positions, strict=True))
 
 
 def _shows_node_ids(graph: nx.Graph) -> bool:

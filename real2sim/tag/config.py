@@ -33,6 +33,9 @@ class TagConfig:
     """Copies of the model run at once; 0 chooses: 2 for TFLite on a CPU with 2 or more cores
     (ultralytics gives its interpreter cpu_count - 1 threads, one on 2 cores), else 1. Always 1
     when batching, so that batches are always the same."""
+    accept_low: bool = False
+    """Apply low-confidence room guesses (ties, weak evidence) as the node's room; by default
+    they are recorded beside the node (``room_inferred``) but placement does not use them."""
 
 
 def _check_config(config: TagConfig) -> None:

@@ -8,10 +8,14 @@ from pathlib import Path
 from typing import Any
 
 from real2sim import documents
+from real2sim.photos import image_entries
 
 CONFIDENCE_DECIMALS = 4
 BOX_DECIMALS = 2
 NORMALISED_DECIMALS = 5
+
+# The old name, which real2sim.tag.stage still imports from here.
+_image_entries = image_entries
 
 
 @dataclass(frozen=True)
@@ -29,16 +33,6 @@ class _Image:
     key: str = ""
 
 
-def _image_entries(node: Mapping[str, Any]) -> list[Mapping[str, Any]]:
-    entries: list[Mapping[str, Any]] = []
-    for entry in node.get("images") or ():
-        if isinstance(entry, str):
-            entries.append({"path": entry, "working_copy": entry})
-        elif isinstance(entry, Mapping):
-            entries.append(entry)
-    return entries
-
-
 def _collect(
     graph: Mapping[str, Any], images_dir: Path, warnings: list[str]
 ) -> tuple[list[_Image], int]:
@@ -47,7 +41,7 @@ def _collect(
     listed = 0
     for node in graph["nodes"]:
         node_id = str(node["id"])
-        for entry in _image_entries(node):
+        for entry in image_entries(node):
             listed += 1
             path = str(entry.get("path") or entry.get("working_copy") or "")
             relative = str(entry.get("working_copy") or path)

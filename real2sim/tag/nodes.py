@@ -6,11 +6,19 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from real2sim.rooms import COCO_ROOM_EVIDENCE, ROOMS, room_scores
+from real2sim.room_evidence import ROOM_EVIDENCE, evidence_class, room_scores
+from real2sim.rooms import ROOMS
 from real2sim.tag.images import CONFIDENCE_DECIMALS
 
 MIN_ROOM_EVIDENCE = 0.5
-"""The smallest winning room score for which a room is inferred (see :func:`infer_room`)."""
+"""The smallest score of steady (not weak) evidence for which a guess is applied as the node's
+room (see :func:`infer_room`): e.g. a toilet in one view at 0.5 or in two at 0.25 each."""
+WEAK_CONFIDENCE = 0.4
+"""A class whose mean confidence over the views that show it is below this is weak evidence
+(so is one seen in a single view below it): the detector was never sure of it."""
+WEAK_SHARE = 0.25
+"""The share of its support that weak evidence keeps: one toilet at 0.38 (0.095 for Bathroom)
+then weighs less than one clear chair (0.36 for Office), and never decides a room alone."""
 
 
 def node_object_stats(views: Iterable[Iterable[Mapping[str, Any]]]) -> dict[str, dict[str, Any]]:
@@ -42,75 +50,136 @@ def node_object_stats(views: Iterable[Iterable[Mapping[str, Any]]]) -> dict[str,
     }
 
 
-def infer_room(object_stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Any] | None:
-    """The room a node's objects point to, or None when they do not point to one clearly.
-
-    Each class's *support* is ``views * mean_confidence`` (the sum, over the node's views that
-    show it, of its best confidence there). A room's *score* is the sum over classes of
-    ``weight(class, room) * support`` with the weights of ``rooms.COCO_ROOM_EVIDENCE``. The
-    room with the highest score wins if that score is at least :data:`MIN_ROOM_EVIDENCE` and no
-    other room has the same score; its ``confidence`` is its share of all rooms' scores (1.0
-    when no other room has any evidence). ``evidence`` lists the classes behind the winner.
-    """
+def _support(object_stats: Mapping[str, Mapping[str, Any]]) -> tuple[dict[str, float], set[str]]:
+    """Each evidence class's support (``views * mean_confidence``, cut to :data:`WEAK_SHARE`
+    for weak evidence) and the names of the weak ones; classes that give no evidence are left
+    out."""
     support: dict[str, float] = {}
-    views: dict[str, int] = {}
+    weak: set[str] = set()
     for name, stats in object_stats.items():
-        count = int(stats.get("views", 0))
+        views = int(stats.get("views", 0))
         mean = float(stats.get("mean_confidence", 1.0))
-        if count > 0:
-            support[name] = count * mean
-            views[name] = count
+        if views <= 0 or evidence_class(name) is None:
+            continue
+        support[name] = views * mean
+        if mean < WEAK_CONFIDENCE:
+            weak.add(name)
+            support[name] *= WEAK_SHARE
+    return support, weak
+
+
+def _evidence(
+    object_stats: Mapping[str, Mapping[str, Any]],
+    support: Mapping[str, float],
+    weak: set[str],
+    room: str,
+) -> list[dict[str, Any]]:
+    """Every class behind the guess or against it: its views and confidence, whether it is weak,
+    its weight for ``room`` and its part of ``room``'s score (0 for evidence of other rooms)."""
+    entries: list[dict[str, Any]] = []
+    for name, amount in support.items():
+        evidence = evidence_class(name) or name
+        weight = ROOM_EVIDENCE[evidence].get(room, 0.0)
+        entry: dict[str, Any] = {"class": name}
+        if evidence != name:
+            entry["counts_as"] = evidence
+        entry.update(
+            views=int(object_stats[name]["views"]),
+            mean_confidence=float(object_stats[name].get("mean_confidence", 1.0)),
+            weak=name in weak,
+            weight=weight,
+            score=round(weight * amount, CONFIDENCE_DECIMALS),
+        )
+        entries.append(entry)
+    entries.sort(key=lambda item: (-item["score"], item["class"]))
+    return entries
+
+
+def infer_room(object_stats: Mapping[str, Mapping[str, Any]]) -> dict[str, Any] | None:
+    """The best guess at a node's room from its objects, or None when none of them is evidence.
+
+    A class's *support* is ``views * mean_confidence`` (the sum, over the views that show it,
+    of its best confidence there). A class whose mean confidence is below
+    :data:`WEAK_CONFIDENCE` (e.g. one view at 0.38) is *weak* and keeps :data:`WEAK_SHARE` of
+    its support. A room's *score* is the sum over classes of ``weight(class, room) * support``
+    (``room_evidence.ROOM_EVIDENCE``, each name counted as its ``evidence_class``). The guess is
+    the room with the highest score; equal scores go to the room first in ``rooms.ROOMS`` and
+    are all listed in ``tied``. ``confidence``: see :func:`_confidence`.
+
+    The guess is ``low_confidence`` (with a ``reason``) when rooms tie, or when its score from
+    steady (not weak) classes is below :data:`MIN_ROOM_EVIDENCE`; it is then recorded but not
+    applied unless asked for (``accept_low``). ``evidence``: see :func:`_evidence`.
+    """
+    support, weak = _support(object_stats)
     scores = room_scores(support)
     if not scores:
         return None
     ranked = sorted(scores.items(), key=lambda item: (-item[1], ROOMS.index(item[0])))
     room, best = ranked[0]
-    if best < MIN_ROOM_EVIDENCE:
-        return None
-    if len(ranked) > 1 and math.isclose(ranked[1][1], best, rel_tol=1e-9, abs_tol=1e-12):
-        return None  # a tie: the objects do not decide
-    evidence: list[dict[str, Any]] = []
-    for name, amount in support.items():
-        weight = COCO_ROOM_EVIDENCE.get(name.strip().lower(), {}).get(room)
-        if weight:
-            evidence.append(
-                {
-                    "class": name,
-                    "views": views[name],
-                    "weight": weight,
-                    "score": round(weight * amount, CONFIDENCE_DECIMALS),
-                }
-            )
-    evidence.sort(key=lambda item: (-item["score"], item["class"]))
-    return {
+    tied = [name for name, score in ranked if _same(score, best)]
+    steady = room_scores({name: s for name, s in support.items() if name not in weak})
+    reason = _low_confidence_reason(room, tied, steady.get(room, 0.0))
+    guess: dict[str, Any] = {
         "room": room,
-        "confidence": round(best / sum(scores.values()), CONFIDENCE_DECIMALS),
+        "confidence": round(_confidence(best, scores), CONFIDENCE_DECIMALS),
+        "low_confidence": reason is not None,
         "score": round(best, CONFIDENCE_DECIMALS),
         "scores": {name: round(score, CONFIDENCE_DECIMALS) for name, score in ranked},
-        "evidence": evidence,
+        "evidence": _evidence(object_stats, support, weak, room),
     }
+    if len(tied) > 1:
+        guess["tied"] = tied
+    if reason is not None:
+        guess["reason"] = reason
+    return guess
 
 
-def _tag_node(node: dict[str, Any], views: list[list[dict[str, Any]]]) -> None:
+def _low_confidence_reason(room: str, tied: list[str], steady: float) -> str | None:
+    """Why the guess ``room`` is not sure enough to be applied, or None when it is."""
+    if len(tied) > 1:
+        return f"a tie: {', '.join(tied)} have the same evidence"
+    if steady <= 0.0:
+        return f"only weak evidence (mean confidence below {WEAK_CONFIDENCE})"
+    if steady < MIN_ROOM_EVIDENCE:
+        return (
+            f"steady evidence for {room} is {round(steady, CONFIDENCE_DECIMALS)}, "
+            f"below {MIN_ROOM_EVIDENCE}"
+        )
+    return None
+
+
+def _confidence(best: float, scores: Mapping[str, float]) -> float:
+    """The guess's share of all rooms' scores, scaled down in proportion when its score is
+    below :data:`MIN_ROOM_EVIDENCE` (one weak microwave is all Kitchen, but not 1.0 sure)."""
+    return best / sum(scores.values()) * min(1.0, best / MIN_ROOM_EVIDENCE)
+
+
+def _same(score: float, best: float) -> bool:
+    return math.isclose(score, best, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def _tag_node(
+    node: dict[str, Any], views: list[list[dict[str, Any]]], accept_low: bool = False
+) -> None:
+    """Give ``node`` what its views show: ``objects``, ``object_stats`` and ``room_inferred``
+    (the guess of :func:`infer_room`, when there is evidence). The guess becomes ``room``
+    (``room_source: "inferred"``) only when the node has no given room (folder name, manifest,
+    import, the user's choice) and the guess is not low confidence, or ``accept_low``."""
     stats = node_object_stats(views)
     node["objects"] = sorted(stats)
     node["object_stats"] = stats
-    inferred = infer_room(stats)
+    guess = infer_room(stats)
     given = node.get("room") if node.get("room_source") != "inferred" else None
-    if given is not None:
-        # A room from the node's name or a manifest is the truth; the inference is kept beside
-        # it so a disagreement can be seen.
-        if inferred is not None:
-            node["room_inferred"] = inferred
+    if given is None:
+        if guess is not None and (accept_low or not guess["low_confidence"]):
+            node["room"] = guess["room"]
+            node["room_source"] = "inferred"
         else:
-            node.pop("room_inferred", None)
-        return
-    if inferred is not None:
-        node["room"] = inferred["room"]
-        node["room_source"] = "inferred"
-        node["room_inferred"] = inferred
+            node["room"] = None
+            if node.get("room_source") == "inferred":
+                node["room_source"] = None
+    # Kept beside a given room too, so that a disagreement can be seen.
+    if guess is not None:
+        node["room_inferred"] = guess
     else:
-        node["room"] = None
         node.pop("room_inferred", None)
-        if node.get("room_source") == "inferred":
-            node["room_source"] = None

@@ -12,12 +12,13 @@ from typing import Any
 
 from real2sim import documents
 from real2sim.errors import InputError, ModelUnavailable, StageNotRun
+from real2sim.photos import image_entries
 from real2sim.pipeline import Inputs, Output, Progress
 from real2sim.show.views import write_previews
 from real2sim.tag.cache import _cache_key, _read_cache, _write_cache
 from real2sim.tag.config import TagConfig, _check_config, result_params
 from real2sim.tag.detector import _detect_all, _ultralytics_quiet
-from real2sim.tag.images import _collect, _Image, _image_entries, _in_original
+from real2sim.tag.images import _collect, _Image, _in_original
 from real2sim.tag.model import model_format, model_sha256, resolve_model
 from real2sim.tag.nodes import _tag_node
 
@@ -142,18 +143,45 @@ def _image_records(
     return records, views_of
 
 
+def document_params(config: TagConfig, params: Mapping[str, Any]) -> dict[str, Any]:
+    """The documents' params (and the stage key): the detector's, plus ``accept_low`` only
+    when set, so default runs keep their keys and bytes. Not the per-image cache key: the
+    choice changes no detection."""
+    return {**params, "accept_low": True} if config.accept_low else dict(params)
+
+
+def _warn_unapplied_guesses(graph: Mapping[str, Any], warnings: list[str]) -> None:
+    """One warning naming the nodes whose low-confidence room guess was not applied."""
+    unapplied = [
+        f"{node['id']} ({node['room_inferred']['room']}?)"
+        for node in graph["nodes"]
+        if node.get("room") is None and (node.get("room_inferred") or {}).get("low_confidence")
+    ]
+    if unapplied:
+        shown = ", ".join(unapplied[:8]) + (
+            f" and {len(unapplied) - 8} more" if len(unapplied) > 8 else ""
+        )
+        warnings.append(
+            f"{len(unapplied)} node(s) have only a low-confidence room guess, not applied: "
+            f"{shown}. Check them with 'real2sim info', give their rooms in a manifest (or "
+            "folder names), or tag with --accept-low to apply the guesses."
+        )
+
+
 def _tagged_graph(
     graph: Mapping[str, Any],
     views_of: Mapping[str, list[list[dict[str, Any]]]],
     warnings: list[str],
+    accept_low: bool = False,
 ) -> dict[str, Any]:
-    """A copy of ``graph`` whose nodes carry what their views show."""
+    """A copy of ``graph`` whose nodes carry what their views show (``accept_low``: apply
+    low-confidence room guesses too)."""
     tagged = json.loads(json.dumps(graph))  # a deep copy of plain JSON data
     for node in tagged["nodes"]:
         node_id = str(node["id"])
         if node_id in views_of:
-            _tag_node(node, views_of[node_id])
-        elif not _image_entries(node):
+            _tag_node(node, views_of[node_id], accept_low=accept_low)
+        elif not image_entries(node):
             warnings.append(f"node {node_id!r} has no images; its attributes are kept as they are.")
     return tagged
 
@@ -216,7 +244,9 @@ def run(
             model_path, config, list(todo.values()), cache_dir, found, warnings, progress
         )
     records, views_of = _image_records(images, found)
-    graph = _tagged_graph(graph_document["graph"], views_of, warnings)
+    graph = _tagged_graph(graph_document["graph"], views_of, warnings, config.accept_low)
+    _warn_unapplied_guesses(graph, warnings)
+    params = document_params(config, params)
 
     producer_info = documents.producer(ultralytics=_ultralytics_version())
     all_inputs = [
@@ -272,7 +302,7 @@ class TagStage:
         try:
             model = resolve_model(config.model)
             digest = model_sha256(model, out_dir / "cache")
-            return result_params(config, Path(model).name, digest)
+            return document_params(config, result_params(config, Path(model).name, digest))
         except ModelUnavailable as problem:
             if self.required:
                 raise
