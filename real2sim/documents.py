@@ -9,7 +9,10 @@ Every file real2sim writes is JSON that starts with the same header:
     inputs    [{path, sha256, kind?}]      the files it read
 
 Graphs inside documents are networkx node-link data with the edge key spelled out
-(``edges="edges"``) and string node ids. JSON Schemas for every kind live in ``schemas/``.
+(``edges="edges"``) and string node ids. JSON Schemas for every kind live in ``schemas/``; the
+rules a schema cannot state are in :mod:`real2sim.document_rules`, and files are parsed by
+:mod:`real2sim.strict_json`, which refuses what a document cannot hold (NaN, huge numbers,
+duplicate keys, deep nesting).
 """
 
 from __future__ import annotations
@@ -19,21 +22,58 @@ import copy
 import hashlib
 import io
 import json
-import math
 import os
 import platform
+import stat
 import tempfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from real2sim import __version__
+from real2sim.document_rules import check_dom_rules, check_graph
 from real2sim.errors import DocumentError
 from real2sim.rooms import ROOMS
+from real2sim.strict_json import (
+    MAX_DEPTH,
+    field_name,
+    sha256_json,
+    shown,
+    strict_loads,
+    unwritable,
+)
 
 if TYPE_CHECKING:
     import networkx as nx
+
+__all__ = [
+    "CURRENT_VERSIONS",
+    "FORMAT_PREFIX",
+    "HEADER_FIELDS",
+    "MAX_DEPTH",
+    "MIGRATIONS",
+    "SchemaCheck",
+    "atomic_writer",
+    "check_dom",
+    "dumps",
+    "file_input",
+    "graph_from_data",
+    "graph_of",
+    "graph_to_data",
+    "kind_of",
+    "load_document",
+    "new_document",
+    "producer",
+    "read_document",
+    "read_json",
+    "room_names",
+    "schema_for",
+    "sha256_file",
+    "sha256_json",
+    "validate_document",
+    "write_document",
+]
 
 FORMAT_PREFIX = "real2sim/"
 
@@ -49,6 +89,10 @@ CURRENT_VERSIONS: dict[str, int] = {
     "poses": 1,
     "results": 1,
     "workspace": 1,
+    # Caches and stored state: private to a stage, but versioned and checked like the rest.
+    "tag-cache": 1,
+    "poses-state": 1,
+    "policy": 1,
 }
 
 # (kind, version) -> function that turns a document of that version into version + 1.
@@ -66,12 +110,6 @@ def sha256_file(path: str | os.PathLike[str], chunk_size: int = 1 << 20) -> str:
         while chunk := handle.read(chunk_size):
             digest.update(chunk)
     return digest.hexdigest()
-
-
-def sha256_json(data: Any) -> str:
-    """A content hash of JSON data that does not depend on key order or whitespace."""
-    canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
-    return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 
 def file_input(path: str | os.PathLike[str], kind: str | None = None) -> dict[str, Any]:
@@ -240,9 +278,15 @@ def atomic_writer(path: str | os.PathLike[str], mode: str = "w") -> Iterator[io.
 
     A crash or Ctrl-C leaves the previous file (if any) untouched and no partial file behind.
     """
+    from real2sim.writing import TEMPORARY_SUFFIX, temporary_prefix
+
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    # .real2sim-<pid>-<random>.tmp: short whatever the target's name (which may be 255
+    # characters), never like a user's own .*.tmp, and only swept once <pid> has ended.
+    fd, tmp_name = tempfile.mkstemp(
+        prefix=temporary_prefix(), suffix=TEMPORARY_SUFFIX, dir=target.parent
+    )
     try:
         encoding = None if "b" in mode else "utf-8"
         with os.fdopen(fd, mode, encoding=encoding) as handle:
@@ -261,17 +305,22 @@ def atomic_writer(path: str | os.PathLike[str], mode: str = "w") -> Iterator[io.
 def write_document(document: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
     """Validate ``document`` and write it atomically to ``path``; returns the path."""
     validate_document(document, source=str(path))
-    with atomic_writer(path) as handle:
-        buffer: list[str] = []
-        size = 0
-        for chunk in _iter_json(dict(document)):
-            buffer.append(chunk)
-            size += len(chunk)
-            if size > 1 << 20:
-                handle.write("".join(buffer))
-                buffer, size = [], 0
-        buffer.append("\n")
-        handle.write("".join(buffer))
+    try:
+        with atomic_writer(path) as handle:
+            buffer: list[str] = []
+            size = 0
+            for chunk in _iter_json(dict(document)):
+                buffer.append(chunk)
+                size += len(chunk)
+                if size > 1 << 20:
+                    handle.write("".join(buffer))
+                    buffer, size = [], 0
+            buffer.append("\n")
+            handle.write("".join(buffer))
+    except (ValueError, RecursionError) as error:
+        # NaN, a lone surrogate, a 5000-digit integer or deep nesting: JSON cannot hold it
+        # (strict_json would refuse it on reading). The previous file, if any, is intact.
+        raise DocumentError(f"{path}: not written: {unwritable(document, error)}.") from None
     return Path(path)
 
 
@@ -279,16 +328,30 @@ def write_document(document: Mapping[str, Any], path: str | os.PathLike[str]) ->
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:
-    """Parse a JSON file, turning every way it can fail into a DocumentError naming the file."""
+    """Parse a JSON file strictly (see :mod:`real2sim.strict_json`), turning every way it can
+    fail into a DocumentError naming the file."""
     try:
+        mode = os.stat(path).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(path)
+        if not stat.S_ISREG(mode):  # /dev/zero or a pipe: read forever, or opening blocks
+            raise DocumentError(
+                f"{path}: not a regular file (a device or a pipe?); give a document file."
+            )
         with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
+            text = handle.read()
+        return strict_loads(text, source=str(path))
     except FileNotFoundError:
         raise DocumentError(f"{path}: no such file. Check the path.") from None
     except IsADirectoryError:
         raise DocumentError(f"{path}: is a directory, expected a JSON document.") from None
     except PermissionError:
         raise DocumentError(f"{path}: permission denied. Check the file's permissions.") from None
+    except OSError as error:
+        raise DocumentError(
+            f"{path}: cannot be read ({error.strerror or type(error).__name__}). Check the path "
+            "and the disk."
+        ) from None
     except UnicodeDecodeError:
         raise DocumentError(f"{path}: not a text file (not UTF-8), expected JSON.") from None
     except json.JSONDecodeError as error:
@@ -298,16 +361,30 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         ) from None
 
 
+SchemaCheck = Callable[[Mapping[str, Any], str], None]
+"""A Python check that accepts exactly what a kind's JSON Schema accepts, for documents read
+in bulk (a tag run reads one cache entry per image), where jsonschema would cost more than the
+work the document saves. It raises DocumentError naming the source and the field."""
+
+
 def read_document(
-    path: str | os.PathLike[str], expected: str | Iterable[str] | None = None
+    path: str | os.PathLike[str],
+    expected: str | Iterable[str] | None = None,
+    *,
+    schema_check: SchemaCheck | None = None,
 ) -> dict[str, Any]:
-    """Read, check and migrate a document. ``expected`` names the kind(s) the caller accepts."""
+    """Read, check and migrate a document. ``expected`` names the kind(s) the caller accepts;
+    ``schema_check``, if given, replaces the JSON Schema validation (see :data:`SchemaCheck`)."""
     document = read_json(path)
-    return load_document(document, source=str(path), expected=expected)
+    return load_document(document, source=str(path), expected=expected, schema_check=schema_check)
 
 
 def load_document(
-    document: Any, source: str = "<document>", expected: str | Iterable[str] | None = None
+    document: Any,
+    source: str = "<document>",
+    expected: str | Iterable[str] | None = None,
+    *,
+    schema_check: SchemaCheck | None = None,
 ) -> dict[str, Any]:
     """Check and migrate an already parsed document (see :func:`read_document`)."""
     if not isinstance(document, dict):
@@ -321,10 +398,10 @@ def load_document(
         if kind not in wanted:
             names = " or ".join(FORMAT_PREFIX + name for name in wanted)
             raise DocumentError(
-                f"{source}: field 'format' is {document['format']!r}, expected {names}."
+                f"{source}: field 'format' is {shown(document['format'])}, expected {names}."
             )
     document = _migrate(document, kind, source)
-    validate_document(document, source=source)
+    validate_document(document, source=source, schema_check=schema_check)
     return document
 
 
@@ -336,21 +413,23 @@ def _check_format(document: Mapping[str, Any], source: str) -> str:
         )
     if not isinstance(fmt, str) or not fmt.startswith(FORMAT_PREFIX):
         raise DocumentError(
-            f"{source}: field 'format' is {fmt!r}; real2sim documents have 'real2sim/<kind>'."
+            f"{source}: field 'format' is {shown(fmt)}; real2sim documents have 'real2sim/<kind>'."
         )
     kind = fmt.removeprefix(FORMAT_PREFIX)
     if kind not in CURRENT_VERSIONS:
         known = ", ".join(FORMAT_PREFIX + name for name in CURRENT_VERSIONS)
-        raise DocumentError(f"{source}: field 'format' is {fmt!r}, unknown kind (known: {known}).")
+        raise DocumentError(
+            f"{source}: field 'format' is {shown(fmt)}, unknown kind (known: {known})."
+        )
     version = document.get("version")
     if isinstance(version, bool) or not isinstance(version, int) or version < 1:
         raise DocumentError(
-            f"{source}: field 'version' must be a positive integer, got {version!r}."
+            f"{source}: field 'version' must be a positive integer, got {shown(version)}."
         )
     current = CURRENT_VERSIONS[kind]
     if version > current:
         raise DocumentError(
-            f"{source}: field 'version' is {version}, newer than this real2sim understands "
+            f"{source}: field 'version' is {shown(version)}, newer than this real2sim understands "
             f"({fmt} version {current}, real2sim {__version__}). Upgrade real2sim to read it."
         )
     return kind
@@ -389,26 +468,25 @@ def schema_for(kind: str) -> dict[str, Any]:
     return _load_schema(f"{kind}.v{CURRENT_VERSIONS[kind]}.schema.json")
 
 
+_VALIDATORS: dict[str, Any] = {}
+
+
 def _validator(kind: str) -> Any:
-    import jsonschema
-    from referencing import Registry, Resource
+    """The schema validator of ``kind``, made once (a tag run reads one cache entry per image)."""
+    if kind not in _VALIDATORS:
+        import jsonschema
+        from referencing import Registry, Resource
 
-    common = _load_schema("common.v1.schema.json")
-    registry: Registry[Any] = Registry().with_resource(
-        common["$id"], Resource.from_contents(common)
-    )
-    return jsonschema.Draft202012Validator(schema_for(kind), registry=registry)
-
-
-def _field_name(path: Iterable[Any]) -> str:
-    text = ""
-    for part in path:
-        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
-    return text or "(document)"
+        common = _load_schema("common.v1.schema.json")
+        registry: Registry[Any] = Registry().with_resource(
+            common["$id"], Resource.from_contents(common)
+        )
+        _VALIDATORS[kind] = jsonschema.Draft202012Validator(schema_for(kind), registry=registry)
+    return _VALIDATORS[kind]
 
 
 def _schema_view(kind: str, document: Mapping[str, Any]) -> Mapping[str, Any]:
-    """What jsonschema checks. A DOM's episode paths are checked by :func:`_check_dom` instead:
+    """What jsonschema checks. A DOM's episode paths are checked by :func:`check_dom` instead:
     jsonschema would take seconds on a thousand episodes, and the Python check is stricter."""
     if kind == "dom" and isinstance(document.get("episodes"), list):
         view = dict(document)
@@ -422,12 +500,48 @@ def _schema_view(kind: str, document: Mapping[str, Any]) -> Mapping[str, Any]:
     return document
 
 
-def validate_document(document: Mapping[str, Any], source: str = "<document>") -> None:
-    """Check ``document`` against its schema and the rules a schema cannot state.
+_SCHEMA_MESSAGE_LIMIT = 300
+
+
+def _schema_message(error: Any) -> str:
+    """jsonschema's message for ``error``, with the fix for an unexpected key, and cut in the
+    middle when it quotes a long value (it starts with the value's repr)."""
+    if error.validator == "additionalProperties" and isinstance(error.instance, dict):
+        allowed = error.schema.get("properties", {})
+        unexpected = [key for key in error.instance if key not in allowed]
+        return (
+            f"unexpected key {shown(unexpected[0], 60)} (allowed: {', '.join(allowed)}); remove it"
+        )
+    message = str(error.message)
+    if len(message) > _SCHEMA_MESSAGE_LIMIT:
+        half = _SCHEMA_MESSAGE_LIMIT // 2
+        message = message[:half] + "..." + message[-half:]
+    return message
+
+
+def validate_document(
+    document: Mapping[str, Any],
+    source: str = "<document>",
+    *,
+    schema_check: SchemaCheck | None = None,
+) -> None:
+    """Check ``document`` against its schema (or ``schema_check``) and the rules a schema
+    cannot state.
 
     Raises DocumentError naming ``source`` and the first offending field.
     """
     kind = _check_format(document, source)
+    if schema_check is not None:
+        schema_check(document, source)
+    else:
+        _check_schema(kind, document, source)
+    if "graph" in document:
+        check_graph(document["graph"], source, "graph")
+    if kind == "dom":
+        check_dom_rules(document, source)
+
+
+def _check_schema(kind: str, document: Mapping[str, Any], source: str) -> None:
     validator = _validator(kind)
     errors = sorted(
         validator.iter_errors(_schema_view(kind, document)),
@@ -436,74 +550,21 @@ def validate_document(document: Mapping[str, Any], source: str = "<document>") -
     if errors:
         error = errors[0]
         raise DocumentError(
-            f"{source}: field '{_field_name(error.absolute_path)}': {error.message}."
+            f"{source}: field '{field_name(error.absolute_path)}': {_schema_message(error)}."
         )
-    if "graph" in document:
-        _check_graph(document["graph"], source, "graph")
-    if kind == "dom":
-        _check_dom(document, source)
 
 
-def _check_graph(data: Mapping[str, Any], source: str, field: str) -> None:
-    node_ids: set[str] = set()
-    for index, node in enumerate(data["nodes"]):
-        node_id = node["id"]
-        if node_id in node_ids:
-            raise DocumentError(
-                f"{source}: field '{field}.nodes[{index}].id': duplicate id {node_id!r}."
-            )
-        node_ids.add(node_id)
-        position = node.get("position")
-        if position is not None and not all(math.isfinite(v) for v in position):
-            raise DocumentError(
-                f"{source}: field '{field}.nodes[{index}].position': values must be finite."
-            )
-    for index, edge in enumerate(data["edges"]):
-        for end in ("source", "target"):
-            if edge[end] not in node_ids:
-                raise DocumentError(
-                    f"{source}: field '{field}.edges[{index}].{end}': {edge[end]!r} is not a node."
-                )
-        if edge["source"] == edge["target"]:
-            raise DocumentError(
-                f"{source}: field '{field}.edges[{index}]': "
-                f"an edge from {edge['source']!r} to itself."
-            )
-        if not math.isfinite(edge["distance"]):
-            raise DocumentError(
-                f"{source}: field '{field}.edges[{index}].distance': must be finite."
-            )
-
-
-def _check_dom(document: Mapping[str, Any], source: str) -> None:
-    node_ids = {node["id"] for node in document["graph"]["nodes"]}
-    names = [entry["name"] for entry in document["objects"]]
-    steps = document["steps"]
-    if len(document["episodes"]) != document["num_episodes"]:
+def check_dom(document: Mapping[str, Any], source: str = "<document>") -> None:
+    """Refuse ``document`` unless it is a valid DOM that ``evaluate`` can score: the schema,
+    a simple graph, ``graph_sha256`` matching it, episodes numbered 1..E, every path step
+    along an edge (or staying). :func:`read_document` with ``expected="dom"`` checks the same.
+    """
+    kind = _check_format(document, source)
+    if kind != "dom":
         raise DocumentError(
-            f"{source}: field 'episodes': {len(document['episodes'])} episodes, but "
-            f"'num_episodes' says {document['num_episodes']}."
+            f"{source}: field 'format' is {shown(document['format'])}, expected {FORMAT_PREFIX}dom."
         )
-    for index, episode in enumerate(document["episodes"]):
-        paths = episode.get("paths")
-        field = f"episodes[{index}].paths"
-        if not isinstance(paths, dict):
-            raise DocumentError(f"{source}: field '{field}': missing or not an object.")
-        if list(paths) != names:
-            raise DocumentError(
-                f"{source}: field '{field}': objects {sorted(paths)} "
-                f"differ from 'objects' {sorted(names)}."
-            )
-        for name, path in paths.items():
-            if not isinstance(path, list) or len(path) != steps:
-                raise DocumentError(
-                    f"{source}: field '{field}.{name}': must be a list of {steps} node ids (steps)."
-                )
-            unknown = [node for node in path if not isinstance(node, str) or node not in node_ids]
-            if unknown:
-                raise DocumentError(
-                    f"{source}: field '{field}.{name}': {unknown[0]!r} is not a node of the graph."
-                )
+    validate_document(document, source)
 
 
 def room_names() -> tuple[str, ...]:

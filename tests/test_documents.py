@@ -229,7 +229,7 @@ SCENE_GRAPH_PROBLEMS = {
     ),
     "nan-position": (
         lambda d: d["graph"]["nodes"][4].update(position=[float("nan"), 0.0, 0.0]),
-        "field 'graph.nodes[4].position': values must be finite",
+        "field 'graph.nodes[4].position[0]': must be finite, got NaN",
     ),
     "two-coordinates": (
         lambda d: d["graph"]["nodes"][4].update(position=[0.0, 0.0]),
@@ -250,7 +250,7 @@ def test_bad_scene_graph_is_refused_naming_file_and_field(
 ) -> None:
     change, message = SCENE_GRAPH_PROBLEMS[problem]
     path = tmp_path / "bad.json"
-    # json.dumps writes NaN/Infinity, which json.load reads back: the checks must see them
+    # json.dumps writes NaN/Infinity, which json.load reads back: the reader must refuse them
     path.write_text(json.dumps(_mutated(lab_document, change)), encoding="utf-8")
     with pytest.raises(DocumentError) as caught:
         documents.read_document(path)
@@ -366,3 +366,106 @@ def test_schema_room_vocabulary_is_the_paper_rooms() -> None:
         (Path(documents.__file__).parent / "schemas" / "common.v1.schema.json").read_text()
     )
     assert common["$defs"]["room"]["enum"] == [*documents.room_names(), None]
+
+
+def test_written_nan_is_refused_before_it_reaches_a_file(
+    tmp_path: Path, lab_document: dict[str, Any]
+) -> None:
+    bad = _mutated(lab_document, lambda d: d["graph"]["nodes"][4].update(position=[0, 10**400, 0]))
+    with pytest.raises(
+        DocumentError, match=r"'graph\.nodes\[4\]\.position': values must be finite"
+    ):
+        documents.write_document(bad, tmp_path / "g.json")
+
+
+# --------------------------------------------------------------------------- caches as documents
+
+
+def test_caches_and_stored_state_are_document_kinds() -> None:
+    for kind in ("tag-cache", "poses-state", "policy"):
+        assert documents.CURRENT_VERSIONS[kind] == 1
+        assert documents.schema_for(kind)["$id"] == f"urn:real2sim:schemas:{kind}.v1"
+
+
+def test_a_policy_document_holds_whatever_evaluate_stores(tmp_path: Path) -> None:
+    policy = documents.new_document(
+        "policy", params={"agent": "ppo", "steps": 100}, weights="p.safetensors", net=[64, 64]
+    )
+    path = documents.write_document(policy, tmp_path / "p.policy.json")
+    assert documents.read_document(path, expected="policy") == policy
+    del policy["inputs"]
+    with pytest.raises(DocumentError, match="'inputs' is a required property"):
+        documents.validate_document(policy)
+
+
+def _tag_image(tmp_path: Path) -> Any:
+    from real2sim.tag.images import _Image
+
+    working_copy = tmp_path / "images" / "ab" / ("ab" * 32 + "-64x48.jpg")
+    working_copy.parent.mkdir(parents=True)
+    working_copy.write_bytes(b"not really a jpeg, but it has a size")
+    return _Image(
+        node="desk",
+        path="desk/1.jpg",
+        sha256="ab" * 32,
+        working_copy=f"ab/{working_copy.name}",
+        file=working_copy,
+        width=640,
+        height=480,
+        scale=0.1,
+    )
+
+
+def test_a_tag_cache_entry_is_a_document_and_an_old_entry_is_a_miss(tmp_path: Path) -> None:
+    from real2sim.tag import cache
+
+    image = _tag_image(tmp_path)
+    key = cache._cache_key(image, {"model": "m.tflite", "model_sha256": "cd" * 32, "conf": 0.25})
+    found = {
+        "working_size": [64, 48],
+        "detections": [{"class": "cup", "confidence": 0.5, "box": [1.0, 2.0, 30.5, 40.0]}],
+    }
+    cache_dir = tmp_path / "cache"
+    cache._write_cache(cache_dir, key, image, found)
+    path = cache._cache_path(cache_dir, key)
+    entry = documents.read_document(path, expected="tag-cache")
+    assert cache._read_cache(cache_dir, key) == entry
+    assert (entry["key"], entry["image"], entry["working_size"]) == (key, image.sha256, [64, 48])
+    assert entry["detections"] == found["detections"]
+    assert entry["inputs"] == [{"path": "desk/1.jpg", "sha256": image.sha256, "kind": "photo"}]
+    # the private format of before: a miss (tag again), never an error
+    old = {
+        "format": "real2sim/tag-cache",
+        "version": 1,
+        "key": key,
+        "image": image.sha256,
+        "working_copy": image.working_copy,
+        **found,
+    }
+    path.write_text(json.dumps(old, sort_keys=True), encoding="utf-8")
+    assert cache._read_cache(cache_dir, key) is None
+    path.write_text('{"format": "real2sim/tag-cache", "vers', encoding="utf-8")
+    assert cache._read_cache(cache_dir, key) is None
+    assert cache._read_cache(cache_dir, "0" * 64) is None
+
+
+def test_a_poses_state_is_a_document_and_an_old_state_is_a_miss(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from real2sim.poses import state
+    from real2sim.poses.cameras import _Photo
+    from real2sim.poses.colmap import MODEL_DIRNAME, STATE_NAME
+
+    (tmp_path / MODEL_DIRNAME).mkdir()
+    (tmp_path / MODEL_DIRNAME / "images.bin").write_bytes(b"a model")
+    photo = _Photo("desk/1.jpg", "desk", {"sha256": "ab" * 32}, "0001.jpg", "g1")
+    models = [{"index": 0, "images": 12, "points": 900, "nodes": ["desk"], "kept": True}]
+    key = "ef" * 32
+    made = state._new_state(SimpleNamespace(photos=[photo]), key, models, {"0001.jpg": 512})
+    state._write_state(tmp_path, made)
+    assert documents.read_document(tmp_path / STATE_NAME, expected="poses-state") == made
+    assert state._load_state(tmp_path, key) == made
+    assert state._load_state(tmp_path, "0" * 64) is None
+    old = {"format": "real2sim/poses-state", "key": key, "models": models, "features": {}}
+    (tmp_path / STATE_NAME).write_text(json.dumps(old, indent=1, sort_keys=True) + "\n")
+    assert state._load_state(tmp_path, key) is None

@@ -15,7 +15,8 @@ from real2sim.poses.colmap import MODEL_DIRNAME, STATE_NAME, _ColmapJob, _recons
 if TYPE_CHECKING:
     from real2sim.poses.stage import PosesConfig
 
-STATE_FORMAT = "real2sim/poses-state"
+STATE_KIND = "poses-state"
+STATE_FORMAT = documents.FORMAT_PREFIX + STATE_KIND
 """The ``format`` of ``reconstruction.json``, the key and the outcome of the last COLMAP run."""
 
 
@@ -45,23 +46,34 @@ def _reconstruction_key(
 
 
 def _load_state(work_dir: Path, key: str) -> dict[str, Any] | None:
+    """The state of the model in ``work_dir`` if it was made with ``key``; None when there is
+    none or it cannot be trusted (damaged, another version, an older private format): the
+    model is then made again."""
     path = work_dir / STATE_NAME
     if not path.is_file() or not (work_dir / MODEL_DIRNAME / "images.bin").is_file():
         return None
     try:
-        state = documents.read_json(path)
+        state = documents.read_document(path, expected=STATE_KIND)
     except Real2SimError:
         return None
-    if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-        return None
-    return state if state.get("key") == key else None
+    return state if state["key"] == key else None
 
 
 def _write_state(work_dir: Path, state: Mapping[str, Any]) -> None:
-    import json
+    documents.write_document(state, work_dir / STATE_NAME)
 
-    with documents.atomic_writer(work_dir / STATE_NAME) as handle:
-        handle.write(json.dumps(dict(state), indent=1, sort_keys=True) + "\n")
+
+def _new_state(
+    job: _ColmapJob, key: str, models: list[dict[str, Any]], features: dict[str, int]
+) -> dict[str, Any]:
+    """The poses-state document of a run: the photos it read, the key, the models found."""
+    photos = [
+        {"path": photo.path, "sha256": photo.record["sha256"], "kind": "photo"}
+        for photo in job.photos
+    ]
+    return documents.new_document(
+        STATE_KIND, params={}, inputs=photos, key=key, models=models, features=features
+    )
 
 
 def _recover_model(job: _ColmapJob, force: bool) -> tuple[dict[str, Any], bool]:
@@ -72,6 +84,6 @@ def _recover_model(job: _ColmapJob, force: bool) -> tuple[dict[str, Any], bool]:
     if state is not None:
         return state, True
     models, features = _reconstruct(job)
-    state = {"format": STATE_FORMAT, "key": key, "models": models, "features": features}
+    state = _new_state(job, key, models, features)
     _write_state(job.work_dir, state)
     return state, False
