@@ -6,6 +6,9 @@
    T = 4.. (values must agree; the ratio grows as (degree + 1)^(T-1)).
 3. The paper's Table of navigation results for random, oracle, tap, ppo and tap-ppo, ours beside
    the paper's, with training steps and times, and the paper's four inferences checked.
+4. Limits and stored policies: the time to refuse ``--episodes 5000000`` (checked before the
+   static DOM is derived), and a policy saved as tensors and rebuilt from its document (time
+   to save and load; the rebuilt model's moves against the trained one's).
 
     python benchmarks/bench_evaluate.py --quick          # CI size: minutes
     python benchmarks/bench_evaluate.py                  # the paper's protocol: hours
@@ -205,6 +208,60 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
     return merged
 
 
+def limits_and_policies(document: dict, train_steps: int) -> None:
+    import tempfile
+
+    from real2sim.errors import InputError
+    from real2sim.evaluate import env
+
+    print(f"== limits and stored policies on {SMALL_SCAN}")
+    semi = domify.run(
+        domify.DomifyConfig(scenario="semi-routine", steps=30, episodes=3, seed=0), document
+    ).document
+    config = protocol.EvaluationConfig(agents=("random",), episodes=5_000_000)
+    began = time.perf_counter()
+    try:
+        protocol.run(config, [{"semi-routine": semi}])
+    except InputError as refused:
+        print(f"--episodes 5000000 refused in {(time.perf_counter() - began) * 1000:.1f} ms: "
+              f"{str(refused)[:90]}...")  # fmt: skip
+    dom = DomView(semi)
+    training = env.TrainingConfig(agent="tap-ppo", steps=train_steps, seed=0)
+    with tempfile.TemporaryDirectory() as folder:
+        began = time.perf_counter()
+        trained = env.train_policy(dom, training, directory=Path(folder))
+        first = time.perf_counter() - began
+        began = time.perf_counter()
+        loaded = env.train_policy(dom, training, directory=Path(folder))
+        second = time.perf_counter() - began
+    assert loaded.reused and not trained.reused
+    rng = random.Random(0)
+    cases = [(rng.randrange(dom.num_episodes), rng.choice(dom.node_ids)) for _ in range(50)]
+    same = sum(
+        _greedy_walk(trained.model, dom, case) == _greedy_walk(loaded.model, dom, case)
+        for case in cases
+    )
+    print(
+        f"policy of {train_steps} steps: trained and saved in {first:.1f} s, rebuilt and loaded "
+        f"in {second * 1000:.0f} ms; the same greedy walk in {same} of {len(cases)} episodes"
+    )
+
+
+def _greedy_walk(model: object, dom: DomView, case: tuple[int, str]) -> list[int]:
+    from real2sim.evaluate import env
+
+    simulator = env.FindingSimulator(dom, env.REWARDS["tap-ppo"])
+    observation = simulator.begin(case[0], dom.node_index(case[1]))
+    walk, done = [], False
+    while not done:
+        action, _ = model.predict(  # type: ignore[attr-defined]
+            observation, action_masks=simulator.action_mask(), deterministic=True
+        )
+        walk.append(int(action))
+        observation, _, done, _ = simulator.step(int(action))
+    return walk
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -223,6 +280,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write results JSON and report")
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument("--skip-table", action="store_true")
+    parser.add_argument("--skip-limits", action="store_true")
     args, _ = parser.parse_known_args()
     quick = args.quick
     args.starts = args.starts or (2 if quick else 10)
@@ -239,6 +297,9 @@ def main() -> None:
         for scan in mp3d.run(mp3d.ImportConfig(connectivity=(args.shared / "data" / "mp3d",)))
     }
     began = time.perf_counter()
+    if not args.skip_limits:
+        limits_and_policies(scans[SMALL_SCAN], args.train_steps)
+        print()
     if not args.skip_optimum:
         optimum_times(scans, starts=2 if quick else 5, episodes=2 if quick else 5)
         print()

@@ -2,7 +2,7 @@
 
 :func:`summarise` is pure (document in, plain dict out, deterministic) so that ``--json`` and
 tests see exactly what the tables show; :func:`render` only draws an existing summary.
-:func:`evaluation_results` summarises a folder of results files the same way, for
+:func:`evaluation_results` lists a workspace's evaluations (from its index) the same way, for
 ``real2sim log``.
 
 How a DOM's objects move is measured per object and averaged over episodes:
@@ -31,10 +31,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
+from real2sim.errors import Real2SimError
 from real2sim.rooms import ROOMS
 
 if TYPE_CHECKING:
     from rich.console import Console
+
+    from real2sim.workspace import Workspace
 
 # How many static objects the summary lists (the most common ones).
 TOP_STATIC_OBJECTS = 10
@@ -275,23 +278,44 @@ def position_entropy(paths: Sequence[Sequence[str]]) -> float:
     return max(total / len(columns), 0.0)
 
 
-def evaluation_results(folder: Path) -> list[dict[str, Any]]:
-    """What each ``*.results.json`` in ``folder`` evaluated (file, agents, scenarios, size
-    "starts x episodes"); unreadable files are listed with size "unreadable"."""
+def evaluation_results(source: Path | Workspace) -> list[dict[str, Any]]:
+    """What each evaluation of a workspace scored (file, agents, scenarios, size "starts x
+    episodes"), oldest first, as the index records it (its outputs of kind "results");
+    ``source`` is the workspace or its ``results/`` folder. A results file the index does not
+    list (written before evaluate recorded its runs) is read as a document; one that cannot be
+    read is listed with size "unreadable"."""
+    from real2sim.workspace import Workspace
+
+    workspace = source if isinstance(source, Workspace) else Workspace(Path(source).parent)
     entries: list[dict[str, Any]] = []
+    for output in workspace.outputs_of_kind("results"):
+        figures = output["run"].get("figures", {})
+        if {"agents", "scenarios", "starts", "episodes"} <= set(figures):
+            entries.append(_results_entry(output["file"], figures))
+        else:
+            entries.append(_read_results_entry(workspace.root / output["file"], output["file"]))
+    listed = {entry["file"] for entry in entries}
+    folder = workspace.results_dir
     for path in sorted(folder.glob("*.results.json")) if folder.is_dir() else []:
-        entry: dict[str, Any] = {"file": f"results/{path.name}", "agents": [], "scenarios": []}
-        try:
-            params = json.loads(path.read_text(encoding="utf-8"))["params"]
-            entry.update(
-                agents=[str(a) for a in params["agents"]],
-                scenarios=[str(s) for s in params["scenarios"]],
-                size=f"{params['starts']} x {params['episodes']}",
-            )
-        except (OSError, ValueError, KeyError, TypeError):
-            entry["size"] = "unreadable"
-        entries.append(entry)
+        if workspace.relative(path) not in listed:
+            entries.append(_read_results_entry(path, workspace.relative(path)))
     return entries
+
+
+def _results_entry(file: str, params: Mapping[str, Any]) -> dict[str, Any]:
+    return {
+        "file": file,
+        "agents": [str(a) for a in params["agents"]],
+        "scenarios": [str(s) for s in params["scenarios"]],
+        "size": f"{params['starts']} x {params['episodes']}",
+    }
+
+
+def _read_results_entry(path: Path, file: str) -> dict[str, Any]:
+    try:
+        return _results_entry(file, documents.read_document(path, expected="results")["params"])
+    except (Real2SimError, KeyError, TypeError):
+        return {"file": file, "agents": [], "scenarios": [], "size": "unreadable"}
 
 
 # --------------------------------------------------------------------------- rendering

@@ -4,7 +4,6 @@ environment and a short MaskablePPO run, and the protocol with its writers."""
 
 from __future__ import annotations
 
-import json
 import random
 from decimal import Decimal
 from pathlib import Path
@@ -368,8 +367,11 @@ def test_short_maskable_ppo_training_improves_the_mean_reward(
     after = env.mean_episode_reward(policy.model, dom, reward, cases)
     assert after > before, (before, after)
     assert not policy.reused and policy.path is not None and policy.path.is_file()
-    info = json.loads(policy.path.with_suffix(".json").read_text())
-    assert info["steps"] == 4096 and info["key"] == policy.key
+    # Stored as tensors plus a real2sim/policy document of the training parameters.
+    info = documents.read_document(policy.path, expected="policy")
+    assert info["params"]["steps"] == 4096 and info["key"] == policy.key
+    assert (tmp_path / info["weights"]["file"]).is_file()
+    assert not list(tmp_path.glob("*.zip"))
     again = env.train_policy(dom, config, directory=tmp_path)
     assert again.reused and again.key == policy.key
     assert env.mean_episode_reward(again.model, dom, reward, cases) == pytest.approx(after)

@@ -78,7 +78,9 @@ def test_evaluate_after_the_three_commands_uses_the_workspace(
         ("tap-ppo", False),
     ]
     policies = workspace / "policies"
-    assert len(list(policies.glob("*.zip"))) == 4 and len(list(policies.glob("*.json"))) == 4
+    assert len(list(policies.glob("*.weights.pt"))) == 4
+    assert len(list(policies.glob("*.policy.json"))) == 4
+    assert not list(policies.glob("*.zip"))
     # The run's facts (seconds, cache hits) are printed, not stored: the document has none.
     assert "timing" not in results
     assert all("seconds" not in entry and "reused" not in entry for entry in results["training"])
@@ -87,19 +89,32 @@ def test_evaluate_after_the_three_commands_uses_the_workspace(
     assert_ok(logged)
     (listed,) = json.loads(logged.stdout)["results"]
     assert listed["file"] == f"results/{output.name}" and listed["size"] == "2 x 2"
+    # The results and each policy are outputs in the index, with their key and parent.
+    index = documents.read_document(workspace / "workspace.json", expected="workspace")
+    (evaluation,) = [run for run in index["outputs"] if run["stage"] == "evaluate"]
+    kinds = [entry["kind"] for entry in evaluation["files"]]
+    assert kinds == ["results", "table.md", "table.csv", "rcs.png", "csr.png"]
+    assert evaluation["parent"] == index["doms"][-1]["revision"]
+    trained = [run for run in index["outputs"] if run["stage"] == "train"]
+    assert sorted(run["key"] for run in trained) == sorted(t["key"] for t in first["training"])
+    assert all(
+        [entry["kind"] for entry in run["files"]] == ["policy", "policy-weights"] for run in trained
+    )
 
     before = output.read_bytes()
+    stamp = output.stat().st_mtime_ns
     again = evaluate_json(*options, "--train-steps", "256")
     assert [t["reused"] for t in again["training"]] == [True] * 4
     assert again["output"] == first["output"]
     assert output.read_bytes() == before  # same DOMs, agents and seed: the same bytes
+    assert output.stat().st_mtime_ns == stamp  # the recorded results, nothing run again
 
-    # A damaged cached policy is trained again, not trusted and not fatal.
-    damaged = sorted(policies.glob("ppo-*.zip"))[0]
-    damaged.write_bytes(b"not a zip")
-    third = evaluate_json(*options, "--train-steps", "256")
+    # Other starts reuse the stored policies; a damaged one is trained again, not trusted.
+    damaged = sorted(policies.glob("ppo-*.weights.pt"))[0]
+    damaged.write_bytes(b"not a weights file")
+    third = evaluate_json(*options[:-3], "1", "--episodes", "2", "--train-steps", "256")
     assert sorted(t["reused"] for t in third["training"]) == [False, True, True, True]
-    assert output.read_bytes() == before
+    assert Path(third["output"]) != output and output.read_bytes() == before
 
 
 def test_evaluate_dom_files_of_a_paper_scan(

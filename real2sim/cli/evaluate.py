@@ -14,8 +14,20 @@ from real2sim.cli.output import (
     navigation_table,
     print_evaluation_json,
     print_warnings,
+    shown_path,
 )
-from real2sim.console import detail
+from real2sim.console import detail, info
+
+_OUTPUT_HELP = (
+    "Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, .csr.png) go "
+    "beside it \\[default: the workspace's results/, else ./<graph>.results.json]."
+)
+# The number real2sim.evaluate.user_agents.DEFAULT_AGENT_TIMEOUT holds (a test keeps them equal):
+# written here so that `real2sim --help` need not import the evaluation package.
+_AGENT_TIMEOUT_HELP = (
+    "Seconds one call of your own agent (module:Class, file.py:Class; loading included) may take "
+    "before the run stops with an error naming it; 0: no limit \\[default: 60]."
+)
 
 
 @command("Pipeline")
@@ -83,16 +95,14 @@ def evaluate(
         typer.Option("--trajectories", help="Store every trajectory and an aligned optimal one."),
     ] = False,
     threads: Annotated[int, typer.Option("--threads", help="torch threads for the policies.")] = 1,
-    output: Annotated[
-        Path | None,
+    agent_timeout: Annotated[
+        float | None,
         typer.Option(
-            "--output",
-            "-o",
-            help="Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, "
-            ".csr.png) go beside it \\[default: the workspace's results/, else "
-            "./<graph>.results.json].",
-            show_default=False,
+            "--agent-timeout", metavar="SECONDS", help=_AGENT_TIMEOUT_HELP, show_default=False
         ),
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("--output", "-o", help=_OUTPUT_HELP, show_default=False)
     ] = None,
     workspace: WorkspaceOption = None,
     as_json: JsonOption = False,
@@ -100,15 +110,17 @@ def evaluate(
     """Run agents on DOMs and score them against the exact optimum: SR, TA and RCS in the layout
     of the paper's Table of navigation results (static baseline + each transit scenario)."""
     from real2sim.console import ImageProgress
-    from real2sim.evaluate import protocol
     from real2sim.evaluate import stage as evaluation
-    from real2sim.evaluate.agents import Agent, load_user_agent
+    from real2sim.evaluate.agents import Agent
+    from real2sim.evaluate.protocol import EvaluationConfig
+    from real2sim.evaluate.user_agents import DEFAULT_AGENT_TIMEOUT, check_timeout, load_user_agent
 
+    timeout = check_timeout(DEFAULT_AGENT_TIMEOUT if agent_timeout is None else agent_timeout)
     chosen: list[str | Agent] = [
-        load_user_agent(spec, seed) if ":" in spec else spec.lower()
+        load_user_agent(spec, seed, timeout) if ":" in spec else spec.lower()
         for spec in comma_list(agents) or ()
     ]
-    config = protocol.EvaluationConfig(
+    config = EvaluationConfig(
         agents=tuple(chosen),
         starts=starts,
         episodes=episodes,
@@ -120,14 +132,24 @@ def evaluate(
         keep_trajectories=trajectories,
         threads=threads,
         sample_policies=sample_policies,
+        agent_timeout=timeout,
     )
     sources = evaluation.load(doms or [], workspace)
     with ImageProgress("agent episodes") as bar:
         outcome = evaluation.run(
             config, sources, output, progress=bar, log=detail, training_progress=bar.stage
         )
-    print_warnings(outcome.results["warnings"])
+    print_warnings([*outcome.warnings, *outcome.results["warnings"]])
     navigation_table(outcome.results)
-    evaluation_summary(outcome)
+    if outcome.status == "unchanged":
+        from rich.markup import escape
+
+        shown = escape(shown_path(outcome.written["results"]))
+        info(
+            f"[cyan]unchanged[/] {shown} is up to date (the same DOMs, agents and parameters): "
+            "nothing was run again."
+        )
+    else:
+        evaluation_summary(outcome)
     if as_json:
         print_evaluation_json(sources.workspace.root if sources.workspace else None, outcome)

@@ -2,15 +2,21 @@
 
 Modules, one concern each:
 
-    task.py      the task's rules, a DOM indexed for search (DomView), episodes, trajectories
-    optimum.py   the exact optimum |O*| and exact TA, without enumerating trajectories
-    metrics.py   SR, TA, RCS, CSR, TTF
-    agents.py    the agent interface, run_episode, Random, Oracle and the tap heuristic
-    env.py       the gymnasium environment, MaskablePPO training, the policy agent
-    protocol.py  evaluate(): the paper's protocol and its results document
-    stage.py     real2sim evaluate: which DOMs, where results and policies go, writing them
-    report.py    the paper-layout table (markdown, CSV), the RCS figure, the four inferences
-    paper.py     the paper's published table
+    task.py         the task's rules, a DOM indexed for search (DomView), episodes, trajectories
+    optimum.py      the exact optimum |O*| and exact TA, without enumerating trajectories
+    metrics.py      SR, TA, RCS, CSR, TTF
+    agents.py       the agent interface, run_episode, Random, Oracle and the tap heuristic
+    user_agents.py  a user's own agent: loaded, and each call guarded (errors, exit, time-out)
+    env.py          the gymnasium environment, MaskablePPO training, the policy agent
+    policies.py     stored policies: tensors + a real2sim/policy document, never a pickle
+    groups.py       the DOMs per graph: grouped, checked, missing scenarios derived
+    limits.py       the counts evaluate accepts, checked before any work
+    protocol.py     evaluate(): the paper's protocol and its results document
+    aggregate.py    the table, the per-graph summary, pooling results run separately
+    sources.py      which DOMs real2sim evaluate scores, and their workspace
+    stage.py        real2sim evaluate as a stage: the runner, the index, where files go
+    report.py       the paper-layout table (markdown, CSV), the RCS figure, the four inferences
+    paper.py        the paper's published table
 
 Heavy libraries (numpy, torch, gymnasium, stable-baselines3, matplotlib) are imported only
 inside the functions that need them.
@@ -56,9 +62,11 @@ from real2sim.evaluate.report import (
     write_report,
 )
 from real2sim.evaluate.task import DomView, Episode, check_trajectory
+from real2sim.evaluate.user_agents import DEFAULT_AGENT_TIMEOUT, GuardedAgent, load_user_agent
 
 __all__ = [
     "BUILTIN_AGENTS",
+    "DEFAULT_AGENT_TIMEOUT",
     "Agent",
     "AgentError",
     "Alignment",
@@ -67,6 +75,7 @@ __all__ = [
     "EpisodeRun",
     "EpisodeSearch",
     "EvaluationConfig",
+    "GuardedAgent",
     "Observation",
     "Optimum",
     "OracleAgent",
@@ -80,6 +89,7 @@ __all__ = [
     "evaluate",
     "for_storage",
     "group_doms",
+    "load_user_agent",
     "make_agent",
     "markdown_table",
     "merge_results",

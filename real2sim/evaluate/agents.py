@@ -16,7 +16,8 @@ the supplement's per-node object counts) may read.
 Built in: ``random``, ``oracle`` (greedy, privileged: steps towards the nearest unfound object),
 ``tap`` (transit-aware heuristic, not privileged: plans on the object sightings of earlier
 episodes of the trial), and ``ppo`` / ``tap-ppo`` (MaskablePPO policies, see
-:mod:`real2sim.evaluate.env`).
+:mod:`real2sim.evaluate.env`). A user's own agent is loaded and guarded by
+:mod:`real2sim.evaluate.user_agents`.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from __future__ import annotations
 import random
 from collections import defaultdict
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from real2sim.errors import AgentError, InputError
 from real2sim.evaluate.task import DomView, Episode
@@ -326,59 +327,3 @@ def make_agent(name: str, seed: int = 0, **options: Any) -> Agent:
     if factory is None:
         raise InputError(f"unknown agent {name!r}; built-in agents: {', '.join(BUILTIN_AGENTS)}.")
     return factory(seed=seed, **options)
-
-
-def load_user_agent(spec: str, seed: int = 0) -> Agent:
-    """Your own agent from ``module.path:Factory`` or ``path/to/file.py:Factory``.
-
-    ``Factory`` is a class or function returning an agent; it is called with ``seed=seed`` when it
-    accepts that, else with no arguments. The agent needs ``act``; ``start_trial``, ``reset`` and
-    ``finish`` are optional (the :class:`Agent` defaults do nothing).
-    """
-    import importlib
-    import importlib.util
-    import inspect
-    from pathlib import Path
-
-    target, _, attribute = spec.strip().rpartition(":")
-    if not target or not attribute:
-        raise InputError(f"agent {spec!r}: give your agent as module:Factory or file.py:Factory.")
-    try:
-        if target.endswith(".py"):
-            path = Path(target)
-            if not path.is_file():
-                raise InputError(f"agent {spec!r}: {path} is not a file.")
-            module_spec = importlib.util.spec_from_file_location(f"real2sim_user_{path.stem}", path)
-            if module_spec is None or module_spec.loader is None:
-                raise InputError(f"agent {spec!r}: cannot load {path} as Python.")
-            module = importlib.util.module_from_spec(module_spec)
-            module_spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(target)
-    except InputError:
-        raise
-    except Exception as problem:  # the user's code: say what failed, not where in real2sim
-        raise InputError(
-            f"agent {spec!r}: importing {target} failed ({type(problem).__name__}: {problem})."
-        ) from None
-    factory = getattr(module, attribute, None)
-    if not callable(factory):
-        raise InputError(f"agent {spec!r}: {target} has no class or function {attribute!r}.")
-    try:
-        accepts_seed = "seed" in inspect.signature(factory).parameters
-    except (TypeError, ValueError):
-        accepts_seed = False
-    try:
-        agent = factory(seed=seed) if accepts_seed else factory()
-    except Exception as problem:
-        raise InputError(
-            f"agent {spec!r}: {attribute}() failed ({type(problem).__name__}: {problem})."
-        ) from None
-    if not callable(getattr(agent, "act", None)):
-        raise InputError(f"agent {spec!r}: {attribute}() returned an object without act().")
-    for method in ("start_trial", "reset", "finish"):
-        if not hasattr(agent, method):
-            setattr(agent, method, getattr(Agent(), method))
-    if not isinstance(getattr(agent, "name", None), str) or not agent.name:
-        agent.name = attribute
-    return cast("Agent", agent)

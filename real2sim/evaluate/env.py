@@ -18,30 +18,30 @@ Environment (the supplement's TAP-PPO set-up, on any DOM):
   ``+ finding * #objects found at t`` (R_f). ``ppo`` uses R_dist alone, ``tap-ppo`` R_I + R_f.
 
 Training uses sb3-contrib's MaskablePPO with its default parameters (``MlpPolicy``), seeded, on
-CPU. A trained policy is saved under the directory the caller gives as
-``<agent>-<key>.zip`` with a ``.json`` beside it (parameters, steps, training time); the key
-hashes the DOM's content and every training parameter, so a second run with the same DOM and
-parameters loads it instead of training.
+CPU, with SB3's logger writing nowhere. A trained policy is saved under the directory the
+caller gives as tensors and a JSON of its parameters (:mod:`real2sim.evaluate.policies`: never
+a pickle); the key hashes the DOM's content and every training parameter, so a second run with
+the same DOM and parameters rebuilds the model from the parameters and loads the weights
+instead of training.
 """
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
 from real2sim.errors import InputError
+from real2sim.evaluate import policies
 from real2sim.evaluate.agents import LEARNED_AGENTS, Agent, AgentError, Observation
 from real2sim.evaluate.task import DomView, Episode
+from real2sim.strict_json import cut
 
 if TYPE_CHECKING:
-    import io
-
     import numpy as np
 
 
@@ -296,7 +296,10 @@ class TrainedPolicy:
     """Training time (the original training's, when reused)."""
     reused: bool
     path: Path | None = None
+    """The parameters file (``<agent>-<key>.policy.json``; the weights are beside it)."""
     info: dict[str, Any] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    """Why a stored policy was not used (damaged, old format): the run's warnings."""
 
 
 def policy_key(dom: DomView, config: TrainingConfig) -> str:
@@ -349,25 +352,42 @@ def _progress_callback(progress: Callable[[int, int], None], total: int) -> Any:
     return ReportProgress()
 
 
-def _load_stored_policy(
-    model_path: Path, info_path: Path, key: str, threads: int
-) -> tuple[Any, dict[str, Any]] | None:
-    """A saved policy with this key, or None when there is none or it cannot be read (a damaged
-    file is trained again and overwritten, never trusted)."""
-    from sb3_contrib import MaskablePPO
+def _new_model(env: Any, seed: int, net_arch: Any = None) -> Any:
+    """A MaskablePPO on ``env`` with the default parameters, its logger writing nowhere.
 
-    if not (model_path.is_file() and info_path.is_file()):
-        return None
-    try:
-        info = json.loads(info_path.read_text(encoding="utf-8"))
-        if not isinstance(info, dict) or info.get("key") != key:
-            return None
-        float(info["seconds"]), int(info["steps"])
-        with _TorchThreads(threads):
-            model = MaskablePPO.load(model_path, device="cpu")
-    except Exception:  # any unreadable cache entry: retrain rather than fail or guess
-        return None
-    return model, info
+    SB3's own logger would make an empty ``$TMPDIR/SB3-<timestamp>`` folder per model."""
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.logger import Logger
+
+    policy_kwargs = {"net_arch": net_arch} if net_arch is not None else None
+    model = MaskablePPO(
+        "MlpPolicy", env, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs
+    )
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def _stored_policy(
+    files: policies.PolicyFiles, dom: DomView, config: TrainingConfig, key: str
+) -> tuple[Any, dict[str, Any]] | str | None:
+    """The stored policy rebuilt (model, its real2sim/policy document); None when there is
+    none; the reason it cannot be used otherwise (a damaged, planted or old-format file is
+    trained again)."""
+    size = len(dom.node_ids)
+    stored = policies.load(files, key, policies.expected_model(2 * size + 1, size))
+    if not isinstance(stored, policies.Stored):
+        return stored
+    env = make_env(dom, config.resolved_reward(), config.no_stay)
+    with _TorchThreads(config.threads):
+        model = _new_model(env, config.seed, stored.document["model"]["net_arch"])
+        try:
+            model.policy.load_state_dict(stored.state)
+        except (RuntimeError, ValueError) as error:  # tensors of other names or shapes
+            reason = cut(str(error).splitlines()[0], 120)
+            return (
+                f"{files.weights}: weights that do not fit the network ({reason}); trained again."
+            )
+    return model, stored.document
 
 
 def train_policy(
@@ -379,51 +399,49 @@ def train_policy(
     """Train (or load, when ``directory`` holds one with the same key) a MaskablePPO policy."""
     if config.steps < 1:
         raise InputError(f"--train-steps must be at least 1, got {config.steps}.")
-    from sb3_contrib import MaskablePPO
-
     key = policy_key(dom, config)
-    stem = f"{config.agent}-{key[:16]}"
-    if directory is not None:
-        model_path, info_path = directory / f"{stem}.zip", directory / f"{stem}.json"
-        stored = _load_stored_policy(model_path, info_path, key, config.threads)
-        if stored is not None:
+    files = policies.PolicyFiles.of(directory, config.agent, key) if directory is not None else None
+    notes: tuple[str, ...] = ()
+    if files is not None:
+        stored = _stored_policy(files, dom, config, key)
+        if isinstance(stored, tuple):
             model, info = stored
             return TrainedPolicy(
                 agent=config.agent,
                 model=model,
                 key=key,
-                steps=int(info["steps"]),
+                steps=int(info["params"]["steps"]),
                 seconds=float(info["seconds"]),
                 reused=True,
-                path=model_path,
+                path=files.params,
                 info=info,
             )
+        notes = (stored,) if stored else ()
     env = make_env(dom, config.resolved_reward(), config.no_stay)
     with _TorchThreads(config.threads):
-        model = MaskablePPO("MlpPolicy", env, seed=config.seed, device="cpu", verbose=0)
+        model = _new_model(env, config.seed)
         began = time.perf_counter()
         callback = _progress_callback(progress, config.steps) if progress else None
         model.learn(total_timesteps=config.steps, callback=callback)
         seconds = time.perf_counter() - began
-    info = {
-        "key": key,
+    params = {
         "agent": config.agent,
-        "dom_sha256": dom.sha256,
         "reward": asdict(config.resolved_reward()),
         "steps": config.steps,
-        "timesteps_done": int(model.num_timesteps),
         "seed": config.seed,
         "no_stay": config.no_stay,
-        "seconds": round(seconds, 3),
-        "algorithm": "sb3-contrib MaskablePPO, MlpPolicy, default parameters",
     }
-    path = None
-    if directory is not None:
-        path = directory / f"{stem}.zip"
-        with documents.atomic_writer(path, "wb") as handle:
-            model.save(cast("io.BufferedIOBase", handle))
-        with documents.atomic_writer(directory / f"{stem}.json") as handle:
-            handle.write(json.dumps(info, indent=2) + "\n")
+    facts = {
+        "key": key,
+        "algorithm": "sb3-contrib MaskablePPO, MlpPolicy, default parameters",
+        "dom_sha256": dom.sha256,
+        "timesteps_done": int(model.num_timesteps),
+        "seconds": round(seconds, 3),
+    }
+    info = {"params": params, **facts}
+    if files is not None:
+        info = policies.save(files, model, params, dom.sha256, facts)
+    path = files.params if files is not None else None
     return TrainedPolicy(
         agent=config.agent,
         model=model,
@@ -433,6 +451,7 @@ def train_policy(
         reused=False,
         path=path,
         info=info,
+        notes=notes,
     )
 
 

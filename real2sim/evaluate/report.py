@@ -7,7 +7,7 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
 from real2sim.evaluate.paper import PAPER_POLICY_OF, PAPER_SCENARIOS, paper_table
@@ -225,16 +225,15 @@ def write_report(
         with documents.atomic_writer(path) as handle:
             handle.write(text)
         written[suffix] = path
-    path = directory / f"{stem}.rcs.png"
-    figure = rcs_figure(results)
-    with documents.atomic_writer(path, "wb") as handle:
-        figure.savefig(cast("IO[bytes]", handle), format="png", dpi=120)
-    written["rcs.png"] = path
-    path = directory / f"{stem}.csr.png"
-    figure = csr_figure(results)
-    with documents.atomic_writer(path, "wb") as handle:
-        figure.savefig(cast("IO[bytes]", handle), format="png", dpi=110)
-    written["csr.png"] = path
+    from real2sim.show.save import save_figure
+
+    # The figures lay themselves out (constrained layout): no tight bounding box.
+    written["rcs.png"] = save_figure(
+        rcs_figure(results), directory / f"{stem}.rcs.png", dpi=120, tight=False
+    )
+    written["csr.png"] = save_figure(
+        csr_figure(results), directory / f"{stem}.csr.png", dpi=110, tight=False
+    )
     return written
 
 

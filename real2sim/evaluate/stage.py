@@ -1,161 +1,52 @@
-"""``real2sim evaluate`` as a stage: which DOMs to evaluate, where the results and the trained
-policies go, and writing them.
+"""``real2sim evaluate`` as a stage: where the results and the trained policies go, and, in a
+workspace, the run through the one runner (``pipeline.run_stage``), which keys it, returns the
+recorded results of an identical earlier run without any work, and records the results and
+their report in the index (kind "results"); each stored policy is recorded too (stage "train",
+kind "policy", keyed by its policy key, parent the DOMs' revision).
 
-DOMs come from files (or folders of ``*.dom.json``) or, with none given, from the workspace:
-the DOMs of the graph revision that was domified last, the newest one per scenario. Policies are
-kept in the workspace's ``policies/`` (a DOM file inside a workspace counts), else in
-``policies/`` beside the results, so a second run with the same DOMs loads instead of training.
+Outside a workspace the stage runs directly and records nothing. A run with a user's own agent
+(``module:Class``) is never answered from the record: the agent's code may have changed since.
+Policies are kept in the workspace's ``policies/``, else in ``policies/`` beside the results,
+so a second run with the same DOMs loads instead of training.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from real2sim import documents
+from real2sim import documents, pipeline
 from real2sim import workspace as workspaces
 from real2sim.errors import InputError
-from real2sim.evaluate import protocol, report
+from real2sim.evaluate import policies, protocol, report
 from real2sim.evaluate.agents import LEARNED_AGENTS
+from real2sim.evaluate.sources import (
+    EvaluationSources,
+    load,
+    load_from_files,
+    load_from_workspace,
+)
+
+__all__ = [
+    "POLICY_STAGE",
+    "RESULTS_SUFFIX",
+    "EvaluateStage",
+    "EvaluationRun",
+    "EvaluationSources",
+    "default_output",
+    "default_policy_dir",
+    "load",
+    "load_from_files",
+    "load_from_workspace",
+    "report_stem",
+    "run",
+]
 
 RESULTS_SUFFIX = ".results.json"
-
-
-@dataclass
-class EvaluationSources:
-    """The DOMs to evaluate, grouped by graph, and where they came from."""
-
-    groups: list[dict[str, Mapping[str, Any]]]
-    inputs: list[dict[str, Any]]
-    workspace: workspaces.Workspace | None
-    label: str
-    """A short name for default output files: the revision or the graph's name."""
-    warnings: list[str] = field(default_factory=list)
-
-
-def _workspace_of(path: Path) -> workspaces.Workspace | None:
-    """The workspace a file lies in, if any (``.../.real2sim/doms/x.dom.json``)."""
-    for folder in path.resolve().parents:
-        if (
-            folder.name == workspaces.WORKSPACE_DIRNAME
-            and (folder / workspaces.INDEX_NAME).exists()
-        ):
-            return workspaces.Workspace(folder)
-    return None
-
-
-def _expand(argument: str) -> list[Path]:
-    path = Path(argument)
-    if path.is_dir():
-        found = sorted(path.glob("*.dom.json"))
-        if not found:
-            raise InputError(f"{path}: a folder without DOMs (*.dom.json); give DOM files.")
-        return found
-    if not path.exists():
-        raise InputError(
-            f"{path}: no such file. Give DOM files (made by 'real2sim domify'), or none to use "
-            "the workspace's DOMs."
-        )
-    return [path]
-
-
-def _graph_label(groups: Sequence[Mapping[str, Mapping[str, Any]]]) -> str:
-    if len(groups) != 1:
-        return "evaluation"
-    any_dom = next(iter(groups[0].values()))
-    name = str(any_dom["graph"].get("graph", {}).get("name") or "evaluation")
-    return re.sub(r"[^\w.-]+", "_", name).strip("._") or "evaluation"
-
-
-def _read_dom(path: Path) -> dict[str, Any]:
-    document = documents.read_document(path)
-    kind = documents.kind_of(document)
-    if kind == "scene-graph":
-        raise InputError(
-            f"{path}: a scene graph, not a DOM. Make DOMs from it first, e.g. 'real2sim domify "
-            f"{path} --scenario semi-routine', and evaluate those."
-        )
-    if kind != "dom":
-        raise InputError(f"{path}: a real2sim/{kind} document, not a DOM (real2sim/dom).")
-    return document
-
-
-def load_from_files(arguments: Sequence[str]) -> EvaluationSources:
-    paths = [path for argument in arguments for path in _expand(argument)]
-    loaded = [_read_dom(path) for path in paths]
-    groups = protocol.group_doms(loaded, [str(path) for path in paths])
-    owners = {ws.root.resolve() for ws in map(_workspace_of, paths) if ws is not None}
-    workspace = workspaces.Workspace(next(iter(owners))) if len(owners) == 1 else None
-    return EvaluationSources(
-        groups=groups,
-        inputs=[documents.file_input(path, "dom") for path in paths],
-        workspace=workspace,
-        label=_graph_label(groups),
-    )
-
-
-def load_from_workspace(workspace: workspaces.Workspace) -> EvaluationSources:
-    """The DOMs of the revision domified last, the newest per scenario, of one T."""
-    entries = list(workspace.index.get("doms", []))
-    if not entries:
-        raise InputError(
-            f"{workspace.root}: no DOMs yet. Make one with 'real2sim domify --scenario "
-            "semi-routine' (or 'real2sim build'), or give DOM files."
-        )
-    revision = entries[-1]["revision"]
-    newest: dict[str, dict[str, Any]] = {}
-    for entry in entries:
-        if entry["revision"] == revision:
-            newest[entry["scenario"]] = entry  # later entries are newer
-    warnings: list[str] = []
-    chosen: list[tuple[Path, dict[str, Any]]] = []
-    for scenario, entry in newest.items():
-        path = workspace.root / entry["file"]
-        if not path.is_file():
-            warnings.append(f"{path}: listed in the workspace but missing; left out.")
-            continue
-        if scenario == "mixed":
-            warnings.append(
-                f"{path}: its objects follow several scenarios; left out (evaluate one scenario "
-                "per DOM)."
-            )
-            continue
-        chosen.append((path, documents.read_document(path, expected="dom")))
-    if not chosen:
-        raise InputError(
-            f"{workspace.root}: none of the DOMs of revision {revision} can be evaluated; run "
-            "'real2sim domify --scenario semi-routine' again."
-        )
-    # One T per graph: keep the DOMs with the T of the newest one.
-    steps = int(chosen[-1][1]["steps"])
-    for path, document in chosen:
-        if int(document["steps"]) != steps:
-            warnings.append(f"{path}: T={document['steps']}, not {steps}; left out.")
-    chosen = [(path, document) for path, document in chosen if int(document["steps"]) == steps]
-    groups = protocol.group_doms([d for _, d in chosen], [str(p) for p, _ in chosen])
-    return EvaluationSources(
-        groups=groups,
-        inputs=[
-            {"path": workspace.relative(path), "sha256": documents.sha256_file(path), "kind": "dom"}
-            for path, _ in chosen
-        ],
-        workspace=workspace,
-        label=revision.split("-")[0],
-        warnings=warnings,
-    )
-
-
-def load(arguments: Sequence[str], workspace_option: Path | None) -> EvaluationSources:
-    """DOM files as given, or the workspace's DOMs when none are."""
-    if arguments:
-        sources = load_from_files(arguments)
-        if workspace_option is not None:
-            sources.workspace = workspaces.discover(workspace_option)
-        return sources
-    return load_from_workspace(workspaces.discover(workspace_option))
+POLICY_STAGE = "train"
+"""The stage name stored policies are recorded under in the workspace index."""
 
 
 def default_output(sources: EvaluationSources, config: protocol.EvaluationConfig) -> Path:
@@ -190,10 +81,86 @@ def report_stem(output: Path) -> str:
 @dataclass
 class EvaluationRun:
     results: dict[str, Any]
-    """The in-memory results, with the run's timing."""
+    """The in-memory results, with the run's timing (zeros when the recorded ones were
+    returned)."""
     written: dict[str, Path]
-    """results, table.md, table.csv, rcs.png."""
+    """results, table.md, table.csv, rcs.png, csr.png."""
     policy_dir: Path | None
+    status: pipeline.Status = pipeline.Status.DONE
+    """UNCHANGED when an identical earlier run's results were returned without any work."""
+    warnings: list[str] = field(default_factory=list)
+    """What this run noticed that is not a result (a stored policy that was not used)."""
+
+
+def _uses_learning(config: protocol.EvaluationConfig) -> bool:
+    return any(
+        isinstance(agent, str) and protocol.agent_name(agent) in LEARNED_AGENTS
+        for agent in config.agents
+    )
+
+
+@dataclass
+class EvaluateStage:
+    """Score the DOMs of ``sources`` and write the results and report at ``target``
+    (pipeline.Stage). Its inputs are the DOM files; its config an EvaluationConfig."""
+
+    sources: EvaluationSources
+    target: Path
+    log: Callable[[str], None] | None = None
+    training_progress: Callable[[str], Callable[[int, int], None]] | None = None
+    name: str = "evaluate"
+    folder: str = "results"
+    up_to_date: str = "the results are up to date"
+    results: dict[str, Any] = field(default_factory=dict)
+    """After :meth:`run`: the in-memory results, with the run's timing."""
+
+    def params(
+        self, config: protocol.EvaluationConfig, inputs: pipeline.Inputs, out_dir: Path
+    ) -> dict[str, Any]:
+        """What the results depend on besides the DOMs; every count is checked first."""
+        protocol.plan(config, self.sources.groups)
+        learning = _uses_learning(config)
+        return {
+            "agents": [protocol.agent_name(agent) for agent in config.agents],
+            "starts": config.starts,
+            "episodes": config.episodes,
+            "seed": config.seed,
+            "scenarios": list(config.scenarios) if config.scenarios is not None else None,
+            "no_stay": config.no_stay,
+            "trajectories": config.keep_trajectories,
+            "learning": [config.train_steps, config.sample_policies, config.threads]
+            if learning
+            else None,
+        }
+
+    def run(
+        self,
+        config: protocol.EvaluationConfig,
+        inputs: pipeline.Inputs,
+        out_dir: Path,
+        progress: pipeline.Progress | None,
+    ) -> pipeline.Output:
+        results = protocol.run(
+            config,
+            self.sources.groups,
+            inputs=self.sources.inputs,
+            progress=progress,
+            log=self.log,
+            training_progress=self.training_progress,
+        )
+        results["warnings"] = [*self.sources.warnings, *results["warnings"]]
+        self.results = results
+        written = {"results": documents.write_document(protocol.for_storage(results), self.target)}
+        written.update(report.write_report(results, self.target.parent, report_stem(self.target)))
+        params = results["params"]
+        figures = {
+            "agents": params["agents"],
+            "scenarios": params["scenarios"],
+            "starts": params["starts"],
+            "episodes": params["episodes"],
+            "records": len(results["records"]),
+        }
+        return pipeline.Output(written=written, figures=figures, warnings=results["warnings"])
 
 
 def run(
@@ -204,28 +171,102 @@ def run(
     log: Callable[[str], None] | None = None,
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
 ) -> EvaluationRun:
-    """Evaluate, then write the results document and its report beside it (atomically)."""
+    """Evaluate, then write the results document and its report beside it (atomically); in a
+    workspace through ``pipeline.run_stage`` (module docstring)."""
     target = output if output is not None else default_output(sources, config)
     if target.is_dir():
         raise InputError(f"{target}: a folder; give a file for the results, e.g. results.json.")
-    uses_learning = any(
-        isinstance(agent, str) and protocol.agent_name(agent) in LEARNED_AGENTS
-        for agent in config.agents
-    )
-    policy_dir = config.policy_dir
-    if uses_learning and policy_dir is None:
-        policy_dir = default_policy_dir(sources, target)
-    if uses_learning:
-        config = replace(config, policy_dir=policy_dir)
-    results = protocol.run(
+    learning = _uses_learning(config)
+    if learning and config.policy_dir is None:
+        config = replace(config, policy_dir=default_policy_dir(sources, target))
+    policy_dir = config.policy_dir if learning else None
+    stage = EvaluateStage(sources, target, log, training_progress)
+    workspace = sources.workspace
+    if workspace is None:
+        stage.params(config, {}, target.parent)
+        made = stage.run(config, {}, target.parent, progress)
+        return EvaluationRun(stage.results, made.written, policy_dir, warnings=_notes(stage))
+    parent = workspace.revision_by_id(sources.revision) if sources.revision else None
+    step = pipeline.run_stage(
+        workspace,
+        stage,
         config,
-        sources.groups,
-        inputs=sources.inputs,
+        _stage_inputs(workspace, sources),
+        parent=parent,
+        output=output,
+        force=any(not isinstance(agent, str) for agent in config.agents),
         progress=progress,
-        log=log,
-        training_progress=training_progress,
     )
-    results["warnings"] = [*sources.warnings, *results["warnings"]]
-    written = {"results": documents.write_document(protocol.for_storage(results), target)}
-    written.update(report.write_report(results, target.parent, report_stem(target)))
-    return EvaluationRun(results, written, policy_dir if uses_learning else None)
+    if step.report.status is pipeline.Status.UNCHANGED:
+        return _recorded(step, policy_dir)
+    if policy_dir is not None:
+        _record_policies(workspace, stage.results["training"], policy_dir, parent)
+    return EvaluationRun(stage.results, step.paths, policy_dir, warnings=_notes(stage))
+
+
+def _stage_inputs(
+    workspace: workspaces.Workspace, sources: EvaluationSources
+) -> dict[str, pipeline.Input]:
+    """The DOM files as the runner's inputs, named relative to the workspace (the key)."""
+    return {
+        f"dom{number}": pipeline.Input(
+            "dom", path, entry["sha256"], workspace.relative(path.resolve())
+        )
+        for number, (path, entry) in enumerate(zip(sources.paths, sources.inputs, strict=True))
+    }
+
+
+def _notes(stage: EvaluateStage) -> list[str]:
+    return [note for entry in stage.results.get("training", []) for note in entry["notes"]]
+
+
+def _recorded(step: pipeline.StageResult, policy_dir: Path | None) -> EvaluationRun:
+    """The recorded run's results as the CLI shows them: no time spent, nothing trained."""
+    results = documents.read_document(step.paths["results"], expected="results")
+    results["timing"] = {
+        "optimum_solves": 0,
+        "optimum_seconds": 0.0,
+        "optimum_ms_per_solve": None,
+        "alignment_solves": 0,
+        "alignment_seconds": 0.0,
+        "alignment_ms_per_solve": None,
+        "agent_seconds": {name: 0.0 for name in results["params"]["agents"]},
+    }
+    for entry in results["training"]:
+        stored = policy_dir / entry["policy"] if policy_dir and entry.get("policy") else None
+        entry.update(seconds=0.0, reused=True, policy_path=str(stored) if stored else None)
+        entry["notes"] = []
+    return EvaluationRun(results, step.paths, policy_dir, status=pipeline.Status.UNCHANGED)
+
+
+def _record_policies(
+    workspace: workspaces.Workspace,
+    training: list[dict[str, Any]],
+    policy_dir: Path,
+    parent: workspaces.Revision | None,
+) -> None:
+    """Each stored policy inside the workspace as an output of kind "policy" (its document)
+    and "policy-weights", keyed by its policy key; already recorded ones are left alone."""
+    root = workspace.root.resolve()
+    for entry in training:
+        files = policies.PolicyFiles.of(policy_dir, entry["agent"], entry["key"])
+        if not (files.params.is_file() and files.weights.is_file()):
+            continue
+        if not files.params.resolve().is_relative_to(root):
+            continue  # --policies outside the workspace: not the workspace's to record
+        if workspace.find_run(POLICY_STAGE, entry["key"]) is not None:
+            continue
+        workspace.record_run(
+            stage=POLICY_STAGE,
+            key=entry["key"],
+            parent=parent.id if parent is not None else None,
+            revision=None,
+            files={"policy": files.params, "policy-weights": files.weights},
+            figures={
+                "agent": entry["agent"],
+                "scenario": entry["scenario"],
+                "steps": entry["steps"],
+            },
+            warnings=list(entry.get("notes", [])),
+            output=workspace.relative(files.params),
+        )

@@ -1,0 +1,157 @@
+"""Aggregating an evaluation's records: the paper's table (per agent, metric and scenario), the
+per-graph summary (SR, TA, found, |O*|, TTF, CSR) and pooling results run separately."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from real2sim.errors import InputError
+from real2sim.evaluate import metrics
+
+DYNAMIC_SCENARIOS: tuple[str, ...] = ("random", "semi-routine", "routine")
+"""The paper's column order."""
+
+
+def per_solve_ms(seconds: float, count: int) -> float | None:
+    """Milliseconds per solve, or None when there was none."""
+    return round(seconds * 1000 / count, 3) if count else None
+
+
+def _mean_percent(values: Iterable[float]) -> float | None:
+    value = metrics.mean(values)
+    return None if value is None else value * 100.0
+
+
+def navigation_table(
+    records: Sequence[Mapping[str, Any]], agents: Sequence[str], scenarios: Sequence[str]
+) -> list[dict[str, Any]]:
+    """Rows of the paper's table: per agent, metric (SR, TA) and scenario (and ``average``)."""
+    by_key: dict[tuple[str, str], list[Mapping[str, Any]]] = defaultdict(list)
+    for record in records:
+        by_key[(record["agent"], record["scenario"])].append(record)
+    dynamic = [s for s in scenarios if s != "static"]
+    rows: list[dict[str, Any]] = []
+    for agent in agents:
+        for metric, field in (("SR", "sr"), ("TA", "ta")):
+            static = _mean_percent(r[field] for r in by_key[(agent, "static")])
+            dom_means: list[float] = []
+            for scenario in dynamic:
+                dom = _mean_percent(r[field] for r in by_key[(agent, scenario)])
+                if dom is not None:
+                    dom_means.append(dom)
+                rows.append(_cell(agent, metric, scenario, static, dom))
+            average = sum(dom_means) / len(dom_means) if dom_means else None
+            rows.append(_cell(agent, metric, "average", static, average))
+    return rows
+
+
+def _cell(
+    agent: str, metric: str, scenario: str, static: float | None, dom: float | None
+) -> dict[str, Any]:
+    rcs = None if static is None or dom is None else metrics.relative_change(static, dom)
+    return {
+        "agent": agent,
+        "metric": metric,
+        "scenario": scenario,
+        "static": static,
+        "dom": dom,
+        "rcs": rcs,
+    }
+
+
+def summarise(
+    records: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    scenarios: Sequence[str],
+    graphs: int,
+) -> list[dict[str, Any]]:
+    """Per (graph or all, agent, scenario): means of SR, TA, found, optimum, TTF, and CSR."""
+    rows: list[dict[str, Any]] = []
+    scopes: list[int | str] = ["all", *range(graphs)] if graphs > 1 else ["all"]
+    for scope in scopes:
+        for agent in agents:
+            for scenario in scenarios:
+                chosen = [
+                    r
+                    for r in records
+                    if r["agent"] == agent
+                    and r["scenario"] == scenario
+                    and (scope == "all" or r["graph"] == scope)
+                ]
+                if not chosen:
+                    continue
+                per_episode: dict[int, list[Mapping[str, Any]]] = defaultdict(list)
+                for record in chosen:
+                    per_episode[record["episode"]].append(record)
+                order = sorted(per_episode)
+                csr = metrics.cumulative_success_rate(
+                    [sum(r["found"] for r in per_episode[e]) for e in order],
+                    [sum(r["optimum"] for r in per_episode[e]) for e in order],
+                )
+                found_ttf = [r["ttf"] for r in chosen if r["ttf"] is not None]
+                rows.append(
+                    {
+                        "graph": scope,
+                        "agent": agent,
+                        "scenario": scenario,
+                        "records": len(chosen),
+                        "sr": _mean_percent(r["sr"] for r in chosen),
+                        "ta": _mean_percent(r["ta"] for r in chosen),
+                        "found": metrics.mean(r["found"] for r in chosen),
+                        "optimum": metrics.mean(r["optimum"] for r in chosen),
+                        "ttf": metrics.mean(found_ttf),
+                        "never_found": len(chosen) - len(found_ttf),
+                        "csr": [round(value * 100.0, 3) for value in csr],
+                    }
+                )
+    return rows
+
+
+def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Pool several results documents (e.g. one per graph, run separately) into one."""
+    if not results:
+        raise InputError("nothing to merge.")
+    first = results[0]
+    names = list(first["params"]["agents"])
+    records: list[dict[str, Any]] = []
+    graphs: list[dict[str, Any]] = []
+    training: list[dict[str, Any]] = []
+    scenarios: list[str] = []
+    for result in results:
+        if list(result["params"]["agents"]) != names:
+            raise InputError("results to merge must have the same agents in the same order.")
+        offset = len(graphs)
+        graphs.extend(result["graphs"])
+        records.extend({**r, "graph": r["graph"] + offset} for r in result["records"])
+        training.extend({**t, "graph": t["graph"] + offset} for t in result["training"])
+        scenarios.extend(s for s in result["params"]["scenarios"] if s not in scenarios)
+    order = [s for s in ("static", *DYNAMIC_SCENARIOS) if s in scenarios]
+    timing: dict[str, Any] = {}
+    for key in ("optimum_solves", "optimum_seconds", "alignment_solves", "alignment_seconds"):
+        timing[key] = sum(r.get("timing", {}).get(key, 0) for r in results)
+    timing["optimum_ms_per_solve"] = per_solve_ms(
+        timing["optimum_seconds"], timing["optimum_solves"]
+    )
+    timing["alignment_ms_per_solve"] = per_solve_ms(
+        timing["alignment_seconds"], timing["alignment_solves"]
+    )
+    timing["agent_seconds"] = {
+        name: round(
+            sum(r.get("timing", {}).get("agent_seconds", {}).get(name, 0.0) for r in results), 3
+        )
+        for name in names
+    }
+    return {
+        **{k: first[k] for k in ("format", "version", "producer", "definitions")},
+        "params": {**first["params"], "scenarios": order},
+        "inputs": [entry for r in results for entry in r["inputs"]],
+        "graphs": graphs,
+        "table": navigation_table(records, names, order),
+        "summary": summarise(records, names, order, len(graphs)),
+        "training": training,
+        "timing": timing,
+        "warnings": [w for r in results for w in r["warnings"]],
+        "records": records,
+    }
