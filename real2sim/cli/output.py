@@ -281,3 +281,44 @@ def log_tables(
                 entry["size"],
             )
         console.print(results_table)
+
+
+def rooms_table(rows: Sequence[Mapping[str, Any]]) -> None:
+    """``real2sim rooms``: one row per node, its room and source, tagging's guess (low
+    confidence marked) and the classes behind it (weak ones marked)."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    if verbosity.level < 0:
+        return
+    table = Table(title="Rooms (head revision)")
+    for column in ("node", "room", "source", "guess", "confidence", "evidence"):
+        table.add_column(column, justify="right" if column == "confidence" else "left")
+    for row in rows:
+        guess = row["guess"] or "-"
+        if row["low_confidence"]:
+            guess += " (low)"
+        confidence = "-" if row["confidence"] is None else f"{row['confidence']:.2f}"
+        evidence = ", ".join(
+            f"{item['class']} x{item['views']}"
+            + (
+                f" @{item['mean_confidence']:.2f}"
+                if item.get("mean_confidence") is not None
+                else ""
+            )
+            + (" weak" if item["weak"] else "")
+            for item in row["evidence"][:4]
+        )
+        table.add_row(
+            escape(row["node"]),
+            row["room"] or "(none)",
+            row["source"] or "-",
+            guess,
+            confidence,
+            escape(evidence) or "-",
+        )
+    console.print(table)
+    info(
+        "Decide a room with 'real2sim rooms set NODE ROOM', confirm the guesses with "
+        "'real2sim rooms accept' (--low for low-confidence ones too)."
+    )

@@ -170,7 +170,9 @@ def _tag_node(
     node["object_stats"] = stats
     guess = infer_room(stats)
     given = node.get("room") if node.get("room_source") != "inferred" else None
-    if given is None:
+    # The user's decision (real2sim rooms set) is final, a decision of "no room" included.
+    decided = node.get("room_source") == "confirmed"
+    if given is None and not decided:
         if guess is not None and (accept_low or not guess["low_confidence"]):
             node["room"] = guess["room"]
             node["room_source"] = "inferred"
