@@ -132,17 +132,19 @@ def ingest_photos(
         inputs["previous"] = replace(
             pipeline.workspace_input(workspace, workspace.capture_path, "capture"), keyed=False
         )
-    # Only a folder this run makes may be removed again: --workspace may name an existing one.
-    created = not workspace.root.exists()
-    workspace.sweep_temporary_files()
-    try:
-        return pipeline.run_stage(workspace, ingest.INGEST, config, inputs, force=force)
-    except Real2SimError:
-        # Bad input (no usable image, a bad manifest): leave the photo folder as it was. An
-        # interrupt keeps the working copies made so far, for the next run to reuse.
-        if created:
-            shutil.rmtree(workspace.root, ignore_errors=True)
-        raise
+    with workspace.locked():
+        # Only a folder this run makes may be removed again: --workspace may name an existing
+        # one. Under the lock: no other run is writing there.
+        created = workspace.made_by_this_run and not workspace.exists
+        workspace.sweep_temporary_files()
+        try:
+            return pipeline.run_stage(workspace, ingest.INGEST, config, inputs, force=force)
+        except Real2SimError:
+            # Bad input (no usable image, a bad manifest): leave the photo folder as it was. An
+            # interrupt keeps the working copies made so far, for the next run to reuse.
+            if created:
+                shutil.rmtree(workspace.root, ignore_errors=True)
+            raise
 
 
 def make_graph(workspace: Workspace, force: bool = False) -> StageResult:
@@ -310,14 +312,25 @@ def write_previews(workspace: Workspace, step: StageResult) -> list[Path]:
 
 
 def run(
-    config: BuildConfig, progress_for: ProgressFor | None = None
+    config: BuildConfig,
+    progress_for: ProgressFor | None = None,
+    on_wait: Callable[[str], None] | None = None,
 ) -> tuple[Workspace, list[StageReport]]:
     """ingest -> graph -> (poses) -> tag -> domify through the one runner, each stage with its
-    full config, each skipped before any work when its inputs and parameters did not change."""
-    from real2sim import tag
+    full config, each skipped before any work when its inputs and parameters did not change.
 
+    The whole build holds the workspace's lock: another run is waited for (``on_wait`` is told
+    whom for), or refused at once with ``$REAL2SIM_NO_WAIT=1``."""
     check_build_config(config)
     workspace = open_workspace(config.photos, config.workspace)
+    with workspace.locked(on_wait=on_wait):
+        return workspace, _build_stages(workspace, config, progress_for)
+
+
+def _build_stages(
+    workspace: Workspace, config: BuildConfig, progress_for: ProgressFor | None
+) -> list[StageReport]:
+    from real2sim import tag
 
     def bar(name: str) -> Progress | None:
         return progress_for(name) if progress_for else None
@@ -353,7 +366,7 @@ def run(
     workspace.set_head(revision)
     step = domify_revision(workspace, revision, _domify_config(config), force=config.force)
     reports.append(step.report)
-    return workspace, reports
+    return reports
 
 
 def _tag_for_build(

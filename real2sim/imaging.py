@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from real2sim import documents
+from real2sim import documents, writing
 from real2sim.errors import InputError, Real2SimError
 
 if TYPE_CHECKING:
@@ -62,15 +62,13 @@ def read_upright(path: Path, what: str) -> np.ndarray:
 
 
 def write_bytes(path: Path, data: bytes) -> Path:
-    """``data`` written atomically to ``path``; a full disk or read-only folder is an InputError."""
+    """``data`` written atomically to ``path``; a full disk, a read-only folder or a name too
+    long is one WorkspaceError naming ``path``."""
     try:
         with documents.atomic_writer(path, "wb") as handle:
             handle.write(data)
     except OSError as error:
-        raise InputError(
-            f"{path}: cannot write ({error.strerror or error}). Check that the folder is "
-            "writable and has free space."
-        ) from None
+        raise writing.cannot_write(path, error) from None
     return path
 
 

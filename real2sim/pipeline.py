@@ -10,7 +10,8 @@ A stage is an object with a ``name`` and two functions:
 :func:`run_stage` keys the work (stage, params, the inputs' sha256), returns the recorded
 output *before any work* when the workspace knows the key, else runs the stage, writes the
 documents it returned (atomically) and records every output in the workspace index. Key, skip,
-work, record: the order of hloc's ``extract_features.main``.
+work, record: the order of hloc's ``extract_features.main``, all of it under the workspace's
+lock (one writer per workspace).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 from real2sim import documents
 from real2sim.errors import StageNotRun
 from real2sim.workspace import stage_key
+from real2sim.writing import write_document
 
 if TYPE_CHECKING:
     from real2sim.workspace import Revision, Workspace
@@ -106,9 +108,11 @@ class Stage(Protocol):
 
     ``name`` is the stage's name in keys and revision ids ("tag" -> r0002-tag); ``folder``
     its folder in the workspace, the ``out_dir`` it may write in. A stage may also have a
-    ``label`` (its name in reports when that differs), an ``up_to_date`` note and a
-    ``figures_when_unchanged`` method. ``params`` or ``run`` raise StageNotRun when the stage
-    cannot run and is not required.
+    ``label`` (its name in reports when that differs), an ``up_to_date`` note, a
+    ``figures_when_unchanged`` method and a ``run_folder(config, out_dir, key)`` method: the
+    folder of one run below ``out_dir`` (composites/<object>/<key>), so that a run with other
+    parameters never overwrites the files an older revision records. ``params`` or ``run``
+    raise StageNotRun when the stage cannot run and is not required.
     """
 
     @property
@@ -208,10 +212,26 @@ def run_stage(
 
     ``parent`` is the revision a new scene-graph revision descends from. ``output`` (an
     explicit ``-o``) is where the primary document goes instead; it is then not recorded.
+    Holds the workspace's lock throughout: the index read to skip is the one recorded to.
     """
+    with workspace.locked():
+        return _run_locked(workspace, stage, config, inputs, parent, output, force, progress)
+
+
+def _run_locked(
+    workspace: Workspace,
+    stage: Stage,
+    config: Any,
+    inputs: Inputs,
+    parent: Revision | None,
+    output: Path | None,
+    force: bool,
+    progress: Progress | None,
+) -> StageResult:
     record = output is None
+    out_dir = workspace.root / stage.folder
     try:
-        params = stage.params(config, inputs, workspace.root / stage.folder)
+        params = stage.params(config, inputs, out_dir)
     except StageNotRun as reason:
         report = StageReport(
             report_name(stage), Status(reason.status), reason.detail, warnings=[str(reason)]
@@ -226,8 +246,11 @@ def run_stage(
         found = workspace.find_run(stage.name, key)
         if found is not None:
             return _recorded(workspace, stage, found, parent)
+    run_folder = getattr(stage, "run_folder", None)
+    if run_folder is not None:
+        out_dir = run_folder(config, out_dir, key)
     try:
-        made = stage.run(config, inputs, workspace.root / stage.folder, progress)
+        made = stage.run(config, inputs, out_dir, progress)
     except StageNotRun as reason:
         report = StageReport(
             report_name(stage), Status(reason.status), reason.detail, warnings=[str(reason)]
@@ -283,7 +306,7 @@ def _record(
     primary_kind = kinds[-1] if kinds else None
     for kind in kinds[:-1]:
         path = workspace.output_path(kind, key)
-        documents.write_document(output.documents[kind], path)
+        write_document(output.documents[kind], path)
         written[kind] = path
     revision: Revision | None = parent
     main: Path | None = None
@@ -346,7 +369,7 @@ def _write_if_changed(document: Mapping[str, Any], path: Path) -> bool:
             return False
     except (OSError, UnicodeDecodeError):
         pass
-    documents.write_document(document, path)
+    write_document(document, path)
     return True
 
 

@@ -12,7 +12,9 @@ A workspace is a folder (by default ``.real2sim/`` inside the photo folder) hold
 
 Each stage writes its document atomically first and then the index atomically, so a kill at
 any moment leaves either the old or the new state, never a half-written one; an orphaned
-document from a killed run is simply rewritten by the next run.
+document from a killed run is simply rewritten by the next run. One run writes at a time:
+every command that writes holds the workspace's lock (:meth:`Workspace.locked`), and every
+index update re-reads the index from disk under it, so no run writes back a stale copy.
 
 Later commands find the workspace from the current directory: ``--workspace``, then
 ``$REAL2SIM_WORKSPACE``, then ``.real2sim/`` here or in a parent folder, then the one
@@ -25,19 +27,27 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
-from real2sim import documents
+from real2sim import documents, writing
 from real2sim.errors import InputError, WorkspaceError
+from real2sim.writing import write_document
 
 WORKSPACE_DIRNAME = ".real2sim"
 INDEX_NAME = "workspace.json"
 ENVIRONMENT_VARIABLE = "REAL2SIM_WORKSPACE"
 OBJECTS_DIRNAME = "objects"
 """Folder (in the workspace or the photo folder) of object cutouts: objects/<name>/*.png."""
+OWN_FOLDERS = (
+    "images", "revisions", "doms", "composites", "policies", "results", "poses", "detections",
+    "colmap", "tag", "previews", "logs",
+)  # fmt: skip
+"""The folders real2sim makes in a workspace (the only ones swept of dead runs' leftovers)."""
+REVISION_NAME = re.compile(r"head(?:~(\d+))?|r?(\d+)(?:-[a-z-]+)?")
+"""What names a revision: head, head~N, r0002, 2, r0002-tag."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +63,18 @@ class Revision:
     sha256: str
 
 
+class _InWorkspace:
+    """A fixed place in a workspace, read as an attribute: ``workspace.images_dir``."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __get__(self, workspace: Workspace | None, owner: type | None = None) -> Path:
+        if workspace is None:
+            raise AttributeError(f"{self.name}: a place in a workspace, not in the class")
+        return workspace.root / self.name
+
+
 class Workspace:
     """A workspace folder and its index."""
 
@@ -63,41 +85,20 @@ class Workspace:
         self._new_for = photos
         """The photos a workspace that does not exist yet is for: its index is made on the
         first write (a stage's first output), never before."""
+        self.made_by_this_run = False
+        """Whether this run's lock made the folder (a failed first ingest removes it again)."""
 
     # ----------------------------------------------------------------- locations
 
-    @property
-    def images_dir(self) -> Path:
-        return self.root / "images"
-
-    @property
-    def capture_path(self) -> Path:
-        return self.root / "capture.json"
-
-    @property
-    def revisions_dir(self) -> Path:
-        return self.root / "revisions"
-
-    @property
-    def doms_dir(self) -> Path:
-        return self.root / "doms"
-
-    @property
-    def composites_dir(self) -> Path:
-        return self.root / "composites"
-
-    @property
-    def policies_dir(self) -> Path:
-        """Trained evaluation policies (real2sim evaluate), named by what they were trained on."""
-        return self.root / "policies"
-
-    @property
-    def results_dir(self) -> Path:
-        return self.root / "results"
-
-    @property
-    def logs_dir(self) -> Path:
-        return self.root / "logs"
+    images_dir = _InWorkspace("images")
+    capture_path = _InWorkspace("capture.json")
+    revisions_dir = _InWorkspace("revisions")
+    doms_dir = _InWorkspace("doms")
+    composites_dir = _InWorkspace("composites")
+    policies_dir = _InWorkspace("policies")
+    """Trained evaluation policies (real2sim evaluate), named by what they were trained on."""
+    results_dir = _InWorkspace("results")
+    logs_dir = _InWorkspace("logs")
 
     def relative(self, path: Path) -> str:
         return Path(os.path.relpath(path, self.root)).as_posix()
@@ -111,60 +112,74 @@ class Workspace:
         A workspace made for other photos is refused, so two captures never mix.
         """
         workspace = cls(root, photos)
-        if workspace.index_path.exists():
+        if workspace.exists:
             recorded = workspace.photos
             if recorded is not None and recorded.resolve() != photos.resolve():
                 raise WorkspaceError(
-                    f"{root}: this workspace belongs to the photos in {recorded}, not {photos}. "
+                    f"{writing.shown(root)}: this workspace belongs to the photos in "
+                    f"{writing.shown(recorded)}, not {writing.shown(photos)}. "
                     "Pass another --workspace for this capture."
                 )
         return workspace
 
     @property
     def exists(self) -> bool:
-        return self.index_path.exists()
+        # os.path.exists, not Path.exists: a name too long to exist is simply not there.
+        return os.path.exists(self.index_path)
+
+    @contextlib.contextmanager
+    def locked(
+        self, *, wait: bool | None = None, on_wait: Callable[[str], None] | None = None
+    ) -> Iterator[Workspace]:
+        """Hold the workspace's lock while writing it: one writer per workspace.
+
+        Re-entrant in one process; makes the folder if it is missing. Another run holding it
+        is waited for (``on_wait`` is told whom for), or, with ``wait=False`` or
+        ``$REAL2SIM_NO_WAIT=1``, refused at once with a WorkspaceError. The index is read again
+        inside the lock: a copy read before it may be stale.
+        """
+        with writing.exclusive(self.root, wait=wait, on_wait=on_wait) as made:
+            self.made_by_this_run = self.made_by_this_run or made
+            self._index = None
+            yield self
+
+    @contextlib.contextmanager
+    def _editing(self) -> Iterator[dict[str, Any]]:
+        """The index as it is on disk now, to change in place; written back on the way out.
+        Read, change and write all happen under the lock, so no other run's entry is lost."""
+        with self.locked():  # (which drops the cached copy: this one is read from disk)
+            index = self.index
+            yield index
+            # This very dict: a lock taken inside the block has dropped the cached copy.
+            self._index = index
+            write_document(index, self.index_path)
 
     def ensure(self, photos: Path) -> None:
         """Make the folder and its index (for ``photos``) if they do not exist yet."""
-        if self.exists:
-            return
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise WorkspaceError(
-                f"{self.root}: cannot create the workspace ({error.strerror}). "
-                "Pass --workspace DIR somewhere writable."
-            ) from None
-        photos_entry = os.path.relpath(photos.resolve(), self.root.resolve())
-        self._index = documents.new_document(
-            "workspace",
-            params={},
-            photos=Path(photos_entry).as_posix(),
-            head=None,
-            revisions=[],
-            doms=[],
-            outputs=[],
-        )
-        self.save()
+        with self.locked():
+            if self.exists:
+                return
+            photos_entry = os.path.relpath(photos.resolve(), self.root.resolve())
+            self._index = documents.new_document(
+                "workspace",
+                params={},
+                photos=Path(photos_entry).as_posix(),
+                head=None,
+                revisions=[],
+                doms=[],
+                outputs=[],
+            )
+            self.save()
 
     def sweep_temporary_files(self) -> int:
-        """Remove the temporary files a killed run left (one run per workspace at a time)."""
+        """Remove the temporary files that runs no longer alive left: only real2sim's own
+        (``.real2sim-<pid>-*.tmp`` of a dead pid), only in the workspace and its own folders
+        (--workspace may name a folder that holds the user's files too)."""
+        leftovers = writing.dead_temporaries(self.root, recursive=False)
+        for name in OWN_FOLDERS:
+            leftovers.extend(writing.dead_temporaries(self.root / name))
         removed = 0
-        if not self.root.is_dir():
-            return removed
-        # Only real2sim's own folders: --workspace may name a folder that holds other files.
-        candidates = [*self.root.glob(".*.tmp")]
-        folders = (
-            self.images_dir,
-            self.revisions_dir,
-            self.doms_dir,
-            self.composites_dir,
-            self.policies_dir,
-            self.results_dir,
-        )
-        for folder in folders:
-            candidates.extend(folder.rglob(".*.tmp"))
-        for path in candidates:
+        for path in leftovers:
             with contextlib.suppress(OSError):
                 path.unlink()
                 removed += 1
@@ -172,16 +187,16 @@ class Workspace:
 
     @property
     def index(self) -> dict[str, Any]:
-        if self._index is None:
-            if not self.index_path.exists() and self._new_for is not None:
-                self.ensure(self._new_for)
-            else:
-                self._index = documents.read_document(self.index_path, expected="workspace")
-        assert self._index is not None
+        if self._index is None and not self.exists and self._new_for is not None:
+            self.ensure(self._new_for)
+        if self._index is None:  # (another run may have made it while ensure waited)
+            index = documents.read_document(self.index_path, expected="workspace")
+            check_confined(index, self.index_path)
+            self._index = index
         return self._index
 
     def save(self) -> None:
-        documents.write_document(self.index, self.index_path)
+        write_document(self.index, self.index_path)
 
     @property
     def photos(self) -> Path | None:
@@ -207,9 +222,11 @@ class Workspace:
 
     def set_head(self, revision: Revision) -> None:
         """Point ``head`` at ``revision``; writes the index only when it changes."""
-        if self.index.get("head") != revision.id:
-            self.index["head"] = revision.id
-            self.save()
+        with self.locked():
+            if self.index.get("head") == revision.id:
+                return
+            with self._editing() as index:
+                index["head"] = revision.id
 
     def find_revision(self, stage: str, key: str) -> Revision | None:
         """The newest revision that ``stage`` wrote with exactly ``key``, if its file is intact."""
@@ -224,26 +241,25 @@ class Workspace:
         self, stage: str, document: dict[str, Any], key: str, parent: Revision | None
     ) -> Revision:
         """Write ``document`` as the next scene-graph revision and record it in the index."""
-        revisions = self.revisions()
-        number = max((int(r.id[1:5]) for r in revisions), default=0) + 1
-        revision_id = f"r{number:04d}-{stage}"
-        document["revision"] = revision_id
-        document["parent"] = (
-            {"revision": parent.id, "sha256": parent.sha256} if parent is not None else None
-        )
-        path = self.revisions_dir / f"{revision_id}.scene-graph.json"
-        documents.write_document(document, path)
-        revision = Revision(
-            id=revision_id,
-            stage=stage,
-            file=self.relative(path),
-            parent=parent.id if parent is not None else None,
-            key=key,
-            sha256=documents.sha256_file(path),
-        )
-        self.index["revisions"].append(revision.__dict__)
-        self.index["head"] = revision.id
-        self.save()
+        with self._editing() as index:
+            numbers = (int(str(entry["id"])[1:5]) for entry in index["revisions"])
+            revision_id = f"r{max(numbers, default=0) + 1:04d}-{stage}"
+            document["revision"] = revision_id
+            document["parent"] = (
+                {"revision": parent.id, "sha256": parent.sha256} if parent is not None else None
+            )
+            path = self.revisions_dir / f"{revision_id}.scene-graph.json"
+            write_document(document, path)
+            revision = Revision(
+                id=revision_id,
+                stage=stage,
+                file=self.relative(path),
+                parent=parent.id if parent is not None else None,
+                key=key,
+                sha256=documents.sha256_file(path),
+            )
+            index["revisions"].append(revision.__dict__)
+            index["head"] = revision.id
         return revision
 
     def resolve_revision(self, name: str) -> Revision:
@@ -260,14 +276,18 @@ class Workspace:
             position = revisions.index(head) if head is not None else len(revisions) - 1
             back = int(match.group(1) or 0)
             if back > position:
-                raise InputError(f"{name}: the workspace has only {len(revisions)} revisions.")
+                raise InputError(
+                    f"{writing.shown(name)}: the workspace has only {len(revisions)} revisions."
+                )
             return revisions[position - back]
         number = re.fullmatch(r"r?(\d+)(?:-[a-z-]+)?", name)
         for revision in revisions:
             if revision.id == name or (number and int(revision.id[1:5]) == int(number.group(1))):
                 return revision
         known = ", ".join(revision.id for revision in revisions)
-        raise InputError(f"{name}: no such revision in {self.root} (revisions: {known}).")
+        raise InputError(
+            f"{writing.shown(name)}: no such revision in {self.root} (revisions: {known})."
+        )
 
     def revision_path(self, revision: Revision) -> Path:
         return self.root / revision.file
@@ -296,9 +316,9 @@ class Workspace:
             "scenario": scenario,
             "sha256": documents.sha256_file(path),
         }
-        self.index["doms"] = [e for e in self.index["doms"] if e["file"] != entry["file"]]
-        self.index["doms"].append(entry)
-        self.save()
+        with self._editing() as index:
+            index["doms"] = [e for e in index["doms"] if e["file"] != entry["file"]]
+            index["doms"].append(entry)
 
     # ----------------------------------------------------------------- every output
 
@@ -353,10 +373,10 @@ class Workspace:
             "figures": {k: v for k, v in figures.items() if k != "warnings"},
             "warnings": list(warnings),
         }
-        runs = self.index.setdefault("outputs", [])
-        runs[:] = [r for r in runs if not (r["stage"] == stage and r["key"] == key)]
-        runs.append(entry)
-        self.save()
+        with self._editing() as index:
+            runs = index.setdefault("outputs", [])
+            runs[:] = [r for r in runs if not (r["stage"] == stage and r["key"] == key)]
+            runs.append(entry)
 
     def output_of(self, revision: Revision, kind: str) -> Path | None:
         """The ``kind`` document (detections, poses, ...) recorded with the run that made
@@ -406,6 +426,36 @@ class Workspace:
         return self.root / folder / f"{key[:16]}.{kind}.json"
 
 
+def is_revision_name(name: str) -> bool:
+    """Whether ``name`` is how a revision is named (head, head~1, r0002, 2, r0002-tag): such
+    an argument means the revision even when a file of that name is in the current folder."""
+    return REVISION_NAME.fullmatch(name) is not None
+
+
+def check_confined(index: Mapping[str, Any], index_path: Path) -> None:
+    """Refuse an index whose entries name files outside the workspace (absolute, or with
+    ``..``): nothing real2sim reads or writes through the index may lie outside it."""
+    for where, file in _index_files(index):
+        posix, windows = PurePosixPath(file), PureWindowsPath(file)
+        if posix.is_absolute() or windows.drive or windows.root or ".." in windows.parts:
+            raise WorkspaceError(
+                f"{writing.shown(index_path)}: entry {where} names the file "
+                f"{writing.shown(file)!r}, outside the workspace (absolute, or with '..'). "
+                "real2sim only writes paths inside it: restore the index from a backup, or "
+                "build the workspace again."
+            )
+
+
+def _index_files(index: Mapping[str, Any]) -> Iterator[tuple[str, str]]:
+    """(where, file) for every file the index names: revisions, DOMs, every run's files."""
+    for section in ("revisions", "doms"):
+        for position, entry in enumerate(index.get(section) or []):
+            yield f"{section}[{position}]", str(entry.get("file", ""))
+    for position, run in enumerate(index.get("outputs") or []):
+        for number, entry in enumerate(run.get("files") or []):
+            yield f"outputs[{position}].files[{number}]", str(entry.get("file", ""))
+
+
 def stage_key(stage: str, params: Mapping[str, Any], inputs: Mapping[str, str]) -> str:
     """What a stage's result depends on; equal keys mean the stored result is still right."""
     return documents.sha256_json({"stage": stage, "params": dict(params), "inputs": dict(inputs)})
@@ -418,14 +468,15 @@ def default_root(photos: Path) -> Path:
 def discover(explicit: Path | None = None, start: Path | None = None) -> Workspace:
     """Find the workspace a command should use (see the module docstring for the order)."""
     if explicit is not None:
+        # os.path.exists: a name too long to exist is not a workspace, not an OSError.
         candidate = (
             explicit / WORKSPACE_DIRNAME
-            if (explicit / WORKSPACE_DIRNAME / INDEX_NAME).exists()
+            if os.path.exists(explicit / WORKSPACE_DIRNAME / INDEX_NAME)
             else explicit
         )
-        if not (candidate / INDEX_NAME).exists():
+        if not os.path.exists(candidate / INDEX_NAME):
             raise WorkspaceError(
-                f"{explicit}: not a real2sim workspace (no {INDEX_NAME}). "
+                f"{writing.shown(explicit)}: not a real2sim workspace (no {INDEX_NAME}). "
                 "Run 'real2sim build PHOTOS' (or 'real2sim ingest PHOTOS') first."
             )
         return Workspace(candidate)

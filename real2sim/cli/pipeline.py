@@ -42,7 +42,7 @@ from real2sim.cli.output import (
     stage_warnings,
 )
 from real2sim.composite.config import CompositeConfig
-from real2sim.console import info
+from real2sim.console import info, warn
 from real2sim.domify import DomifyConfig
 from real2sim.ingest.stage import IngestConfig
 from real2sim.pipeline import default_of
@@ -74,12 +74,13 @@ def ingest(
     check_photo_folder(photos)
     build.check_build_config(build.BuildConfig(photos=photos, max_size=max_size))
     found = build.open_workspace(photos, workspace)
-    with ImageProgress("ingest") as progress:
-        report = build.ingest_photos(found, photos, max_size, manifest, progress).report
-    print_warnings(stage_warnings([report]))
-    graph = build.make_graph(found)
-    assert graph.revision is not None
-    found.set_head(graph.revision)
+    with found.locked(on_wait=warn):
+        with ImageProgress("ingest") as progress:
+            report = build.ingest_photos(found, photos, max_size, manifest, progress).report
+        print_warnings(stage_warnings([report]))
+        graph = build.make_graph(found)
+        assert graph.revision is not None
+        found.set_head(graph.revision)
     stage_table([report, graph.report], "real2sim ingest")
     if as_json:
         print_stages_json(found.root, [report, graph.report])
@@ -137,7 +138,7 @@ def build(
         force=force,
     )
     with ImageProgress() as bars:
-        found, reports = stage.run(config, bars.stage)
+        found, reports = stage.run(config, bars.stage, on_wait=warn)
     show_stages(reports, "real2sim build")
     if all(report.status in ("unchanged", "skipped") for report in reports):
         info("[cyan]nothing to do:[/] the photos and parameters did not change.")
@@ -181,18 +182,19 @@ def poses(
     check_choice("--matcher", matcher, get_args(Matcher))
     check_choice("--camera-mode", camera_mode, get_args(CameraMode))
     found = workspaces.discover(workspace)
-    parent = found.resolve_revision(revision or "head")
-    config = recovery.PosesConfig(
-        matcher=matcher,  # type: ignore[arg-type]
-        max_image_size=max_image_size,
-        threads=threads,
-        min_shared_points=min_shared_points,
-        sequential_overlap=overlap,
-        camera_mode=camera_mode,  # type: ignore[arg-type]
-    )
-    with ImageProgress("poses") as progress:
-        step = stage.recover_poses(found, parent, config, progress=progress, force=force)
-    _finish_stage(found, step, "real2sim poses", as_json)
+    with found.locked(on_wait=warn):
+        parent = found.resolve_revision(revision or "head")
+        config = recovery.PosesConfig(
+            matcher=matcher,  # type: ignore[arg-type]
+            max_image_size=max_image_size,
+            threads=threads,
+            min_shared_points=min_shared_points,
+            sequential_overlap=overlap,
+            camera_mode=camera_mode,  # type: ignore[arg-type]
+        )
+        with ImageProgress("poses") as progress:
+            step = stage.recover_poses(found, parent, config, progress=progress, force=force)
+        _finish_stage(found, step, "real2sim poses", as_json)
 
 
 @command("Pipeline")
@@ -212,6 +214,9 @@ def tag(
     batch: Annotated[int, described(TagConfig, "batch", "--batch")] = default_of(
         TagConfig, "batch"
     ),
+    accept_low: Annotated[bool, described(TagConfig, "accept_low", "--accept-low")] = default_of(
+        TagConfig, "accept_low"
+    ),
     previews: Annotated[
         bool, typer.Option("--previews", help="Write each image with its boxes to previews/.")
     ] = False,
@@ -226,23 +231,25 @@ def tag(
     from real2sim.console import ImageProgress
 
     found = workspaces.discover(workspace)
-    parent = found.resolve_revision(revision or "head")
-    if parent.stage == "tag":  # tag the untagged graph again, not the tags on top of tags
-        parent = found.resolve_revision(parent.parent or parent.id)
-    config = tagging.TagConfig(
-        model=model,
-        device=device,
-        imgsz=imgsz,
-        conf=conf,
-        iou=iou,
-        classes=comma_list(classes, "--classes"),
-        batch=batch,
-    )
-    with ImageProgress("tag") as progress:
-        step = stage.tag_revision(found, parent, config, progress=progress, force=force)
-    if previews:
-        stage.write_previews(found, step)
-    _finish_stage(found, step, "real2sim tag", as_json)
+    with found.locked(on_wait=warn):
+        parent = found.resolve_revision(revision or "head")
+        if parent.stage == "tag":  # tag the untagged graph again, not the tags on top of tags
+            parent = found.resolve_revision(parent.parent or parent.id)
+        config = tagging.TagConfig(
+            model=model,
+            device=device,
+            imgsz=imgsz,
+            conf=conf,
+            iou=iou,
+            classes=comma_list(classes, "--classes"),
+            batch=batch,
+            accept_low=accept_low,
+        )
+        with ImageProgress("tag") as progress:
+            step = stage.tag_revision(found, parent, config, progress=progress, force=force)
+        if previews:
+            stage.write_previews(found, step)
+        _finish_stage(found, step, "real2sim tag", as_json)
 
 
 @command("Pipeline")
@@ -296,9 +303,10 @@ def composite(
         blend=blend,  # type: ignore[arg-type]
         shadow=not no_shadow,
     )
-    with ImageProgress("composite") as progress:
-        step = stage.composite_object(found, found.resolve_revision("head"), config, progress)
-    _finish_stage(found, step, "real2sim composite", as_json)
+    with found.locked(on_wait=warn):
+        with ImageProgress("composite") as progress:
+            step = stage.composite_object(found, found.resolve_revision("head"), config, progress)
+        _finish_stage(found, step, "real2sim composite", as_json)
 
 
 @command("Pipeline")
@@ -369,8 +377,9 @@ def domify(
         root, status, warnings = None, "done", list(result.warnings)
     else:
         found = workspaces.discover(workspace)
-        revision = found.resolve_revision(graph or "head")
-        step = build.domify_revision(found, revision, config, habits, output)
+        with found.locked(on_wait=warn):
+            revision = found.resolve_revision(graph or "head")
+            step = build.domify_revision(found, revision, config, habits, output)
         written = step.paths["dom"]
         root, status, warnings = found.root, str(step.report.status), step.report.warnings
         if step.report.status == "unchanged":  # show the stored DOM

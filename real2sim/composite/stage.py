@@ -36,6 +36,8 @@ from real2sim.rooms import object_id
 KIND = "composites"
 """The document kind of the record :func:`run` writes (``real2sim/composites``)."""
 RECORD_NAME = "composites.json"
+RUN_KEY_LENGTH = 12
+"""How much of a run's key names its folder in a workspace (composites/<object>/<key>)."""
 
 
 @dataclass(frozen=True)
@@ -132,7 +134,7 @@ def run(
     record_path = _write_record(record_document, output_dir, made)
 
     # The record is named relative to the folder that holds images_dir: in a workspace, the
-    # workspace itself ("composites/mug/composites.json").
+    # workspace itself ("composites/mug/<key>/composites.json").
     record_input = {
         "path": relative_path(record_path, images_dir.parent),
         "sha256": documents.sha256_file(record_path),
@@ -307,11 +309,17 @@ class CompositeStage:
     Inputs: "graph"; "detections" (supports, obstacles, capture cutouts) and "poses" (focal
     lengths) when the graph has them; "assets" (the object's picture folder) or "cutout" (a
     file) when given; "photos" (unkeyed: originals for ``resolution="original"``). Writes the
-    images, labels and ``composites.json`` below ``out_dir/<object>``; returns the revision.
+    images, labels and ``composites.json`` in the run's own folder,
+    ``composites/<object>/<key>/`` (:meth:`run_folder`), so a run with other options never
+    overwrites what an older revision records; returns the revision.
     """
 
     name: str = "composite"
     folder: str = "composites"
+
+    def run_folder(self, config: CompositeConfig, out_dir: Path, key: str) -> Path:
+        """``out_dir/<object>/<first 12 characters of the run's key>``."""
+        return out_dir / object_id(config.object) / key[:RUN_KEY_LENGTH]
 
     def params(self, config: CompositeConfig, inputs: Inputs, out_dir: Path) -> dict[str, Any]:
         photos = inputs.get("photos")
@@ -321,18 +329,18 @@ class CompositeStage:
     def run(
         self, config: CompositeConfig, inputs: Inputs, out_dir: Path, progress: Progress | None
     ) -> Output:
-        name = object_id(config.object)
         detections = inputs.get("detections")
         poses = inputs.get("poses")
         assets = inputs.get("assets")
         photos = inputs.get("photos")
         given = [inputs["graph"].entry(), *([detections.entry()] if detections else [])]
+        workspace = out_dir.parents[2]  # out_dir is <workspace>/composites/<object>/<key>
         result = run(
             config,
             inputs["graph"].read(),
             detections.read() if detections is not None else None,
-            images_dir=out_dir.parent / "images",
-            output_dir=out_dir / name,
+            images_dir=workspace / "images",
+            output_dir=out_dir,
             assets_dir=assets.path if assets is not None else None,
             photos_dir=photos.path if photos is not None else None,
             poses=poses.read() if poses is not None else None,
@@ -341,10 +349,10 @@ class CompositeStage:
         )
         return Output(
             {"scene-graph": result.graph_document},
-            written={KIND: out_dir / name / RECORD_NAME},
+            written={KIND: out_dir / RECORD_NAME},
             figures={"composites": len(result.composites.get("composites", []))},
             warnings=list(result.warnings),
-            detail=f"labels in composites/{name}",
+            detail=f"labels in {out_dir.relative_to(workspace).as_posix()}",
         )
 
 
