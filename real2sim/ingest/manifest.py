@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import json
-import tomllib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from functools import cache
 from importlib import resources
 from pathlib import Path
@@ -13,6 +12,8 @@ from typing import Any
 from real2sim.errors import InputError
 from real2sim.ingest.names import natural_key, node_id_of
 from real2sim.rooms import ROOMS, canonical_room
+from real2sim.strict_json import cut, shown
+from real2sim.userfiles import field_path, read_user_file
 
 MANIFEST_NAMES = ("capture.yaml", "capture.yml", "capture.json", "capture.toml")
 MANIFEST_SCHEMA = "capture-manifest.v1.schema.json"
@@ -40,47 +41,14 @@ def _manifest_validator() -> Any:
     return jsonschema.Draft202012Validator(json.loads(text))
 
 
-def _field(path: Iterable[Any]) -> str:
-    text = ""
-    for part in path:
-        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
-    return text or "(top level)"
-
-
 def _parse_manifest(path: Path) -> Any:
     suffix = path.suffix.lower()
     if suffix not in (".yaml", ".yml", ".json", ".toml"):
         raise InputError(
-            f"{path}: unknown manifest type {suffix or '(no extension)'!r}; "
+            f"{path}: unknown manifest type {shown(suffix or '(no extension)')}; "
             "name it .yaml, .yml, .json or .toml."
         )
-    try:
-        if suffix == ".toml":
-            with open(path, "rb") as handle:
-                return tomllib.load(handle)
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such manifest file. Check the path.") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise InputError(f"{path}: cannot read the manifest ({error}).") from None
-    except tomllib.TOMLDecodeError as error:
-        raise InputError(f"{path}: not valid TOML ({error}).") from None
-    if suffix == ".json":
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as error:
-            raise InputError(
-                f"{path}: not valid JSON (line {error.lineno}, column {error.colno}: {error.msg})."
-            ) from None
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(error, "problem", None) or str(error)
-        raise InputError(f"{path}: not valid YAML{where}: {problem}.") from None
+    return read_user_file(path, "manifest")
 
 
 def _string_node_ids(path: Path, data: Any) -> Any:
@@ -98,9 +66,13 @@ def _string_node_ids(path: Path, data: Any) -> Any:
         for key, value in data["nodes"].items():
             key = text(key)
             if not isinstance(key, str):
-                raise InputError(f"{path}: field 'nodes': node id {key!r} is not text; quote it.")
+                raise InputError(
+                    f"{path}: field 'nodes': node id {shown(key)} is not text; quote it."
+                )
             if node_id_of(key) in nodes:
-                raise InputError(f"{path}: field 'nodes.{key}': this node is given twice.")
+                raise InputError(
+                    f"{path}: field '{field_path(('nodes', key))}': this node is given twice."
+                )
             nodes[node_id_of(key)] = {} if value is None else value
         data["nodes"] = nodes
     if isinstance(data.get("edges"), list):
@@ -135,7 +107,7 @@ def read_manifest(path: Path) -> dict[str, Any]:
     if errors:
         error = errors[0]
         raise InputError(
-            f"{path}: field '{_field(error.absolute_path)}': {error.message}. "
+            f"{path}: field '{field_path(error.absolute_path)}': {cut(error.message)}. "
             "See docs/ingest.md for the manifest format."
         )
     manifest: dict[str, Any] = {"nodes": {}}
@@ -149,7 +121,8 @@ def read_manifest(path: Path) -> dict[str, Any]:
                 entry["room"] = canonical_room(spec["room"])
             except KeyError:
                 raise InputError(
-                    f"{path}: field 'nodes.{node_id}.room': {spec['room']!r} is not a room; "
+                    f"{path}: field '{field_path(('nodes', node_id, 'room'))}': "
+                    f"{shown(spec['room'])} is not a room; "
                     f"use one of {', '.join(ROOMS)}, or null for none."
                 ) from None
         manifest["nodes"][node_id] = entry
@@ -157,7 +130,8 @@ def read_manifest(path: Path) -> dict[str, Any]:
     if listing and len(listing) != len(manifest["nodes"]):
         missing = next(node for node, spec in manifest["nodes"].items() if "images" not in spec)
         raise InputError(
-            f"{path}: field 'nodes.{missing}': has no 'images' while other nodes list theirs; "
+            f"{path}: field '{field_path(('nodes', missing))}': has no 'images' while other "
+            "nodes list theirs; "
             "either every node lists its images, or none does (one folder per node)."
         )
     if "edges" in data:
@@ -166,7 +140,7 @@ def read_manifest(path: Path) -> dict[str, Any]:
     if "scale" in data:
         first, second = (str(item) for item in data["scale"]["between"])
         if first == second:
-            raise InputError(f"{path}: field 'scale.between': names {first!r} twice.")
+            raise InputError(f"{path}: field 'scale.between': names {shown(first)} twice.")
         manifest["scale"] = {
             "between": [first, second],
             "distance": float(data["scale"]["distance"]),
@@ -183,17 +157,18 @@ def _read_edges(
         source, target = node_id_of(str(edge["source"])), node_id_of(str(edge["target"]))
         where = f"{path}: field 'edges[{index}]"
         if source == target:
-            raise InputError(f"{where}': an edge from {source!r} to itself.")
+            raise InputError(f"{where}': an edge from {shown(source)} to itself.")
         for end, name in (("source", source), ("target", target)):
             if nodes is not None and name not in nodes:
+                known = cut(", ".join(sorted(nodes, key=natural_key)))
                 raise InputError(
-                    f"{where}.{end}': {name!r} is not a node of this manifest "
-                    f"(nodes: {', '.join(sorted(nodes, key=natural_key))})."
+                    f"{where}.{end}': {shown(name)} is not a node of this manifest "
+                    f"(nodes: {known})."
                 )
         pair = frozenset((source, target))
         if pair in seen:
             raise InputError(
-                f"{where}': {source} - {target} is already given at edges[{seen[pair]}]."
+                f"{where}': {cut(source)} - {cut(target)} is already given at edges[{seen[pair]}]."
             )
         seen[pair] = index
         distance = edge.get("distance")
