@@ -15,13 +15,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from real2sim import pipeline
+from real2sim.domify import DomifyConfig
 from real2sim.errors import InputError, PoseError, Real2SimError
+from real2sim.ingest.stage import IngestConfig
 from real2sim.pipeline import Input, Progress, StageReport, StageResult, Status
 from real2sim.workspace import OBJECTS_DIRNAME, Revision, Workspace, default_root
 
 if TYPE_CHECKING:
     from real2sim.composite import CompositeConfig
-    from real2sim.domify import DomifyConfig
     from real2sim.poses import PosesConfig
     from real2sim.tag import TagConfig
 
@@ -29,6 +30,11 @@ ProgressFor = Callable[[str], Progress]
 """Gives the progress callback of a named stage (the CLI: one rich bar per stage)."""
 
 __all__ = ["OBJECTS_DIRNAME", "BuildConfig", "StageReport", "Status", "run"]
+
+
+# Defaults are written once, in each stage's Config; build's flat fields repeat none.
+_INGEST_DEFAULTS = IngestConfig(photos=Path("."), working_dir=Path("."))
+_DOMIFY_DEFAULTS = DomifyConfig()
 
 
 @dataclass(frozen=True)
@@ -40,7 +46,7 @@ class BuildConfig:
     """The photo folder."""
     workspace: Path | None = None
     """Workspace folder; default ``PHOTOS/.real2sim``."""
-    max_size: int = 1600
+    max_size: int = _INGEST_DEFAULTS.max_size
     """Long side of the working copies, in pixels."""
     manifest: Path | None = None
     """Capture manifest; default ``PHOTOS/capture.{yaml,yml,json,toml}`` when present."""
@@ -56,9 +62,14 @@ class BuildConfig:
     """Where the detector runs (cpu, cuda:0, ...)."""
     scenario: str = "semi-routine"
     """Scenario of the DOM that build makes."""
-    steps: int = 30
-    episodes: int = 20
-    seed: int = 0
+    steps: int = _DOMIFY_DEFAULTS.steps
+    """T, timesteps per episode of the DOM."""
+    episodes: int = _DOMIFY_DEFAULTS.episodes
+    """E, episodes of the DOM."""
+    seed: int = _DOMIFY_DEFAULTS.seed
+    """S: episode e uses seed S+e."""
+    accept_low: bool = False
+    """Apply tagging's low-confidence room guesses too (see TagConfig.accept_low)."""
     force: bool = False
     """Redo every stage even when its inputs did not change."""
     poses_config: PosesConfig | None = None
@@ -100,6 +111,7 @@ def check_build_config(config: BuildConfig) -> None:
         raise InputError(f"--steps must be at least 1, got {config.steps}.")
     if config.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {config.episodes}.")
+    domify.check_counts(config.steps, config.episodes)  # before ingest, poses and tag run
     domify.parse_scenario_spec(config.scenario)
 
 
@@ -109,7 +121,7 @@ def check_build_config(config: BuildConfig) -> None:
 def ingest_photos(
     workspace: Workspace,
     photos: Path,
-    max_size: int = 1600,
+    max_size: int = _INGEST_DEFAULTS.max_size,
     manifest: Path | None = None,
     progress: Progress | None = None,
     force: bool = False,
@@ -150,9 +162,14 @@ def ingest_photos(
 def make_graph(workspace: Workspace, force: bool = False) -> StageResult:
     """The capture as the first scene-graph revision (nodes, rooms, images, edges)."""
     from real2sim import ingest
+    from real2sim.room_choices import choices_path
 
-    capture = pipeline.workspace_input(workspace, workspace.capture_path, "capture")
-    return pipeline.run_stage(workspace, ingest.GRAPH, None, {"capture": capture}, force=force)
+    inputs = {"capture": pipeline.workspace_input(workspace, workspace.capture_path, "capture")}
+    if choices_path(workspace).is_file():  # the user's room decisions (real2sim rooms set)
+        inputs["choices"] = pipeline.workspace_input(
+            workspace, choices_path(workspace), "room-choices"
+        )
+    return pipeline.run_stage(workspace, ingest.GRAPH, None, inputs, force=force)
 
 
 def recover_poses(
@@ -200,7 +217,7 @@ def tag_revision(
 
     return pipeline.run_stage(
         workspace,
-        tag.TagStage(required=required),
+        tag.TagStage(required=required, fresh=force),
         config or tag.TagConfig(),
         {"graph": pipeline.revision_input(workspace, parent)},
         parent=parent,
@@ -323,19 +340,33 @@ def run(
     whom for), or refused at once with ``$REAL2SIM_NO_WAIT=1``."""
     check_build_config(config)
     workspace = open_workspace(config.photos, config.workspace)
+    reports: list[StageReport] = []
     with workspace.locked(on_wait=on_wait):
-        return workspace, _build_stages(workspace, config, progress_for)
+        try:
+            _build_stages(workspace, config, progress_for, reports)
+        except Real2SimError as problem:
+            failed = _BUILD_ORDER[min(len(reports), len(_BUILD_ORDER) - 1)]
+            shown = str(problem) if len(str(problem)) <= 120 else str(problem)[:117] + "..."
+            problem.stages_so_far = [*reports, StageReport(failed, Status.FAILED, shown)]
+            raise
+    return workspace, reports
+
+
+# The stages of a build in the order they report (a failure is the stage after the last report).
+_BUILD_ORDER = ("ingest", "graph", "poses", "tag", "domify")
 
 
 def _build_stages(
-    workspace: Workspace, config: BuildConfig, progress_for: ProgressFor | None
-) -> list[StageReport]:
+    workspace: Workspace,
+    config: BuildConfig,
+    progress_for: ProgressFor | None,
+    reports: list[StageReport],
+) -> None:
     from real2sim import tag
 
     def bar(name: str) -> Progress | None:
         return progress_for(name) if progress_for else None
 
-    reports: list[StageReport] = []
     step = ingest_photos(
         workspace, config.photos, config.max_size, config.manifest, bar("ingest"), config.force
     )
@@ -357,16 +388,26 @@ def _build_stages(
             raise PoseError(f"--require-poses: {problem}") from None
         revision = _revision(step, revision)
         reports.append(step.report)
+        if step.report.status in (Status.DONE, Status.UNCHANGED):
+            _drop_chain_warning(reports[0])
     else:
         reports.append(StageReport("poses", Status.SKIPPED, "not asked for (use --poses)"))
-    tag_config = config.tag_config or tag.TagConfig(model=config.model, device=config.device)
+    tag_config = config.tag_config or tag.TagConfig(
+        model=config.model, device=config.device, accept_low=config.accept_low
+    )
     step = _tag_for_build(workspace, revision, tag_config, config, bar("tag"))
     revision = _revision(step, revision)
     reports.append(step.report)
     workspace.set_head(revision)
     step = domify_revision(workspace, revision, _domify_config(config), force=config.force)
     reports.append(step.report)
-    return reports
+
+
+def _drop_chain_warning(ingest_report: StageReport) -> None:
+    """Poses placed the edges: ingest's "no edges given, linked in a chain" is no longer true."""
+    ingest_report.warnings = [
+        line for line in ingest_report.warnings if not line.startswith("no edges given")
+    ]
 
 
 def _tag_for_build(
@@ -378,17 +419,24 @@ def _tag_for_build(
 ) -> StageResult:
     from real2sim.errors import ModelUnavailable, StageUnavailable
 
+    # A model the user named (--model, $REAL2SIM_MODEL) that cannot be had is an error with its
+    # own cause, never a silent skip; only the default may be skipped (then the graph goes on).
+    from real2sim.tag.model import names_a_model
+
+    named = names_a_model(tag_config.model)
     try:
         return tag_revision(
             workspace,
             revision,
             tag_config,
-            required=config.require_tags,
+            required=config.require_tags or named,
             progress=progress,
             force=config.force,
         )
     except ModelUnavailable as problem:
-        raise StageUnavailable(f"--require-tags: {problem}") from None
+        if config.require_tags:
+            raise StageUnavailable(f"--require-tags: {problem}") from None
+        raise
 
 
 def _domify_config(config: BuildConfig) -> DomifyConfig:

@@ -93,6 +93,8 @@ CURRENT_VERSIONS: dict[str, int] = {
     "tag-cache": 1,
     "poses-state": 1,
     "policy": 1,
+    # The user's decisions, kept in the workspace.
+    "room-choices": 1,
 }
 
 # (kind, version) -> function that turns a document of that version into version + 1.

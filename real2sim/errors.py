@@ -5,9 +5,16 @@ Library code raises these; only the CLI turns them into one red line and an exit
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class Real2SimError(Exception):
     """A problem the user can fix; the CLI prints it as one line and exits with status 1."""
+
+    stages_so_far: list[Any] | None = None
+    """Set by ``build`` when a stage fails: the reports (pipeline.StageReport) of the stages
+    before it and a "failed" one for it, so the summary table and the earlier stages' warnings
+    are still shown."""
 
 
 class DocumentError(Real2SimError):

@@ -7,6 +7,7 @@ naming the missing path, only when it is absent. CI always has it.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -45,3 +46,14 @@ def fox_dir() -> Path:
 @pytest.fixture(scope="session")
 def yolo_model() -> Path:
     return _shared("models/yolov8n_int8.tflite")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _untagged_unless_a_model_is_named() -> Iterator[None]:
+    """Builds in tests run without a detector (``REAL2SIM_MODEL=none``) unless a test names a
+    model or removes the variable: most tests are about other stages, and tagging every build
+    would add minutes. The shipped offline default has tests of its own (test_shipped_model).
+    Session-wide, so module-scoped fixtures (and their subprocesses) see it too."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("REAL2SIM_MODEL", "none")
+        yield

@@ -23,9 +23,10 @@ REPO = Path(__file__).resolve().parent.parent
 LAB_EXAMPLE = REPO / "examples" / "lab_photos"
 WORKSPACE = ".real2sim"
 
-# Neither a workspace nor a detection model comes from the caller's environment: workspaces are
-# found from the current folder, and the tag stage finds no model, as in CI.
-UNSET_VARIABLES = ("REAL2SIM_WORKSPACE", "REAL2SIM_MODEL")
+# No workspace comes from the caller's environment: workspaces are found from the current
+# folder. The detector is off (REAL2SIM_MODEL=none, set for every test in conftest.py), so the
+# tag stage is skipped unless a test names a model.
+UNSET_VARIABLES = ("REAL2SIM_WORKSPACE",)
 
 # The TUM frames split into four locations; three names say their room, the corridor's does not.
 TUM_FOLDERS = {

@@ -259,7 +259,8 @@ def test_composite_finds_the_workspace_and_the_bundled_cutout(
     assert summary["stages"][0]["status"] == "done"
     assert summary["stages"][0]["figures"]["composites"] == 14
     workspace = photos / WORKSPACE
-    assert (workspace / "composites" / "toothbrush" / "data.yaml").is_file()
+    # One folder per run, named by its key: an older run's files are never overwritten.
+    assert len(list((workspace / "composites" / "toothbrush").glob("*/data.yaml"))) == 1
     assert index_of(workspace)["head"] == "r0002-composite"
     assert originals(photos) == before
     # Nothing changed: the same revision again, no new one.

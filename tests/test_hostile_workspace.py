@@ -194,11 +194,6 @@ def test_revision_names_are_told_from_file_names() -> None:
         assert not is_revision_name(name), name
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="domify.file_argument (real2sim/domify/files.py) takes an existing file before a "
-    "revision name; the fix (workspace.is_revision_name first, with a warning) is reported",
-)
 @pytest.mark.parametrize("name", ["head", "r0001"])
 def test_a_file_named_like_a_revision_does_not_hide_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str
@@ -210,6 +205,7 @@ def test_a_file_named_like_a_revision_does_not_hide_it(
     result = invoke("domify", name, "-s", "random", *FAST, "--json")
     assert_ok(result)
     assert json.loads(result.stdout)["output"].endswith(".dom.json")
+    assert "read as the workspace revision" in result.stderr
 
 
 # --------------------------------------------------------------------------- write errors

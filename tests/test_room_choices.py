@@ -78,7 +78,7 @@ def test_a_decision_survives_a_retag_and_a_rebuild(office_build: Path, yolo_mode
     assert nodes["desk_front"]["room"] == "Office"  # undecided: tagging's guess, as before
     # The DOM build made places Kitchen objects (bowl, salt and pepper) at the kitchen node.
     dom = _newest_dom(office_build)
-    placed = {entry["id"] for entry in dom["objects"]}
+    placed = {entry["name"] for entry in dom["objects"]}
     assert "bowl" in placed
 
 

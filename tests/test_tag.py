@@ -420,7 +420,11 @@ def test_the_model_comes_from_the_option_then_the_environment_then_the_default(
     with pytest.raises(tag.ModelUnavailable, match=r"from \$REAL2SIM_MODEL"):
         tag.resolve_model(None)
     monkeypatch.delenv(tag.MODEL_ENVIRONMENT_VARIABLE)
-    with pytest.raises(tag.ModelUnavailable, match=r"'yolov8n\.pt' \(the default"):
+    # No yolov8n.pt here and no network: the model shipped in the package (issue 13), unless
+    # ultralytics' own weights folder has yolov8n.pt.
+    assert Path(tag.resolve_model(None)).name in (tag.SHIPPED_MODEL.name, "yolov8n.pt")
+    monkeypatch.setenv(tag.MODEL_ENVIRONMENT_VARIABLE, "none")
+    with pytest.raises(tag.ModelUnavailable, match=r"no detector"):
         tag.resolve_model(None)
 
 

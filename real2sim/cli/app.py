@@ -46,6 +46,13 @@ def reports_errors(function: F) -> F:
             raise typer.Exit(code=130) from None
         except (typer.Exit, typer.Abort, SystemExit):
             raise
+        except MemoryError:
+            # A fixed message: formatting the exception may need the memory that ran out.
+            error(
+                "out of memory. The run asked for more than this machine has; use smaller "
+                "counts (--steps, --episodes, fewer objects or images) or a bigger machine."
+            )
+            raise typer.Exit(code=1) from None
         except Exception as problem:  # a bug, not bad input: still one line unless -v
             if verbosity.level >= 1:
                 console.print_exception()

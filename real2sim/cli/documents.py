@@ -15,7 +15,7 @@ import typer
 from real2sim.cli.app import command
 from real2sim.cli.options import DocumentArgument, JsonOption, WorkspaceOption
 from real2sim.cli.output import log_tables, mp3d_table, print_json, print_warnings
-from real2sim.console import console, error, info
+from real2sim.console import console, error, info, warn
 from real2sim.errors import InputError, Real2SimError
 
 if TYPE_CHECKING:
@@ -235,6 +235,9 @@ def _document_path(value: str | None, workspace: Path | None) -> tuple[Path, Wor
     path = domify.file_argument(value)
     if path is not None:
         return path, None
+    shadowed = domify.revision_name_shadows_a_file(value)
+    if shadowed:
+        warn(shadowed)
     found = workspaces.discover(workspace)
     if value is None:
         doms = found.index["doms"]

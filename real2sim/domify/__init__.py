@@ -37,7 +37,12 @@ from real2sim.domify.config import (
     normalise_scenario,
     parse_scenario_spec,
 )
-from real2sim.domify.files import default_output, file_argument, run_file
+from real2sim.domify.files import (
+    default_output,
+    file_argument,
+    revision_name_shadows_a_file,
+    run_file,
+)
 from real2sim.domify.generate import DomResult, run, timeline
 from real2sim.domify.habits import read_habits
 from real2sim.domify.limits import (
@@ -79,6 +84,7 @@ __all__ = [
     "placeable_objects",
     "read_habits",
     "resolve_objects",
+    "revision_name_shadows_a_file",
     "run",
     "run_file",
     "timeline",

@@ -20,9 +20,27 @@ _UNSAFE_IN_FILE_NAMES = re.compile(r"[^\w.-]+")
 def file_argument(argument: str | None) -> Path | None:
     """The document file a GRAPH (or FILE) argument names, or None when it names a workspace
     revision ("head", "r0002"): an existing path, or any name ending in .json, so that a
-    mistyped file is reported as a missing file rather than as an unknown revision."""
-    if argument is not None and (Path(argument).exists() or argument.endswith(".json")):
+    mistyped file is reported as a missing file rather than as an unknown revision. A revision
+    name means the revision even when a file of that name is here (write ./head for the file):
+    see :func:`revision_name_shadows_a_file` for the warning."""
+    from real2sim.workspace import is_revision_name
+
+    if argument is None or is_revision_name(argument):
+        return None
+    if Path(argument).exists() or argument.endswith(".json"):
         return Path(argument)
+    return None
+
+
+def revision_name_shadows_a_file(argument: str | None) -> str | None:
+    """The warning for a revision name that is also a file here, else None."""
+    from real2sim.workspace import is_revision_name
+
+    if argument is not None and is_revision_name(argument) and Path(argument).exists():
+        return (
+            f"{argument!r} is read as the workspace revision; a file of that name is here too "
+            f"(write ./{argument} to use the file)."
+        )
     return None
 
 

@@ -110,7 +110,8 @@ def capture_edges(
         warn.append(
             f"no edges given, so the {len(nodes)} nodes are linked in a chain in sorted order "
             f"({shown}) with unknown distances. Give the real ones under 'edges:' in a manifest "
-            "(capture.yaml, see docs/ingest.md), or recover them with pose recovery."
+            "(capture.yaml, see docs/ingest.md), or recover them from the photos "
+            "('real2sim poses', or 'real2sim build --poses')."
         )
     return edges
 

@@ -275,8 +275,10 @@ def examine_all(
     with warnings.catch_warnings():
         warnings.simplefilter("error", Image.DecompressionBombWarning)
         with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="ingest") as pool:
-            futures = [pool.submit(_examine, candidate, context) for candidate in candidates]
+            # Submitting inside the try: a Ctrl-C that lands while a job is being submitted
+            # must also cancel the others (else shutdown waits on jobs that were never needed).
             try:
+                futures = [pool.submit(_examine, candidate, context) for candidate in candidates]
                 for done, future in enumerate(as_completed(futures), start=1):
                     outcomes.append(future.result())
                     if progress:

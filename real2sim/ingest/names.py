@@ -12,7 +12,15 @@ def natural_key(text: str) -> tuple[Any, ...]:
     """Sort key that puts "node_2" before "node_10"; the text itself breaks ties."""
     parts = re.split(r"([0-9]+)", text)
     # Splitting on one group alternates text and digits, so equal positions hold equal types.
-    return (tuple(int(part) if i % 2 else part for i, part in enumerate(parts)), text)
+    # A digit run compares as (its length without leading zeros, its digits): the order of the
+    # numbers, without int(), which refuses runs of more than 4300 digits.
+    return (
+        tuple(
+            (len(part.lstrip("0")), part.lstrip("0")) if i % 2 else part
+            for i, part in enumerate(parts)
+        ),
+        text,
+    )
 
 
 def path_key(path: str) -> tuple[Any, ...]:

@@ -237,7 +237,8 @@ class IngestStage:
 
 @dataclass(frozen=True)
 class GraphStage:
-    """``capture.json`` -> the first scene-graph revision (nodes, rooms, images, edges)."""
+    """``capture.json`` -> the first scene-graph revision (nodes, rooms, images, edges); with a
+    "choices" input (the workspace's rooms.json), the user's room decisions applied."""
 
     name: str = "ingest"
     label: str = "graph"
@@ -247,16 +248,20 @@ class GraphStage:
         return {}
 
     def run(self, config: None, inputs: Inputs, out_dir: Path, progress: Progress | None) -> Output:
+        from real2sim.room_choices import apply_choices
+
         capture = inputs["capture"]
+        graph = scene_graph_data(capture.read())
+        entries = [capture.entry()]
+        warnings: list[str] = []
+        if "choices" in inputs:  # the user's room decisions (real2sim rooms set) win
+            warnings = apply_choices(graph, inputs["choices"].read()["choices"])
+            entries.append(inputs["choices"].entry())
         document = documents.new_document(
-            "scene-graph",
-            params={"source": "capture"},
-            inputs=[capture.entry()],
-            graph=scene_graph_data(capture.read()),
+            "scene-graph", params={"source": "capture"}, inputs=entries, graph=graph
         )
-        graph = document["graph"]
         figures = {"nodes": len(graph["nodes"]), "edges": len(graph["edges"])}
-        return Output({"scene-graph": document}, figures=figures)
+        return Output({"scene-graph": document}, figures=figures, warnings=warnings)
 
 
 INGEST = IngestStage()

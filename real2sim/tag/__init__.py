@@ -26,6 +26,8 @@ from real2sim.tag.images import BOX_DECIMALS, CONFIDENCE_DECIMALS, NORMALISED_DE
 from real2sim.tag.model import (
     DEFAULT_MODEL,
     MODEL_ENVIRONMENT_VARIABLE,
+    NO_MODEL_WORDS,
+    SHIPPED_MODEL,
     class_ids,
     model_format,
     model_sha256,
@@ -44,6 +46,8 @@ __all__ = [
     "MIN_ROOM_EVIDENCE",
     "MODEL_ENVIRONMENT_VARIABLE",
     "NORMALISED_DECIMALS",
+    "NO_MODEL_WORDS",
+    "SHIPPED_MODEL",
     "ModelUnavailable",
     "TagConfig",
     "TagResult",

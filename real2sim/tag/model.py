@@ -19,6 +19,13 @@ DEFAULT_MODEL = "yolov8n.pt"
 """What ultralytics calls its default detector; downloaded by ultralytics when not present."""
 MODEL_ENVIRONMENT_VARIABLE = "REAL2SIM_MODEL"
 """The model to use when ``--model`` is not given (a path or an ultralytics model name)."""
+NO_MODEL_WORDS = ("none", "off")
+"""``--model none`` (or ``REAL2SIM_MODEL=none``): no detector, so ``build`` skips tagging."""
+SHIPPED_MODEL = Path(__file__).resolve().parent.parent / "models" / "yolov8n_int8.tflite"
+"""The offline default shipped in the package: Ultralytics' YOLOv8n (COCO, 80 classes) as an
+int8 TFLite export, AGPL-3.0 like ultralytics itself (see LICENSE). Used when neither
+``--model`` nor ``$REAL2SIM_MODEL`` is set and ``yolov8n.pt`` is neither here nor downloadable,
+so a machine without network still tags."""
 
 # Where ultralytics fetches its weights from; reaching it is what "network" means here.
 _DOWNLOAD_HOST = ("github.com", 443)
@@ -119,7 +126,8 @@ def _download(name: str, origin: str) -> str:
 def resolve_model(name: str | None) -> str:
     """The local path of the model to use; downloads it (through ultralytics) when needed.
 
-    ``name`` (from ``--model``), else ``$REAL2SIM_MODEL``, else ``yolov8n.pt``. A path must
+    ``name`` (from ``--model``), else ``$REAL2SIM_MODEL``, else ``yolov8n.pt`` (local, or
+    downloaded where there is network), else the shipped :data:`SHIPPED_MODEL`. A path must
     exist. A bare name ("yolov8s.pt", "yolo11n") is looked for in the current folder and in
     ultralytics' weights folder, and downloaded by ultralytics when neither has it and there
     is network. Raises ModelUnavailable, naming --model and REAL2SIM_MODEL, when there are no
@@ -131,8 +139,13 @@ def resolve_model(name: str | None) -> str:
     elif environment:
         requested, origin = environment, f"from ${MODEL_ENVIRONMENT_VARIABLE}"
     else:
-        requested, origin = DEFAULT_MODEL, "the default, as neither --model nor "
-        origin += f"${MODEL_ENVIRONMENT_VARIABLE} is set"
+        return _default_model()
+    if requested.lower() in NO_MODEL_WORDS:
+        raise ModelUnavailable(
+            f"no detector ({origin}: {requested!r}), so nothing is tagged and rooms come only "
+            "from folder names and the manifest. Leave the option out to use the shipped "
+            "offline YOLOv8n, or name a model."
+        )
     if requested.lower().startswith(("http://", "https://")):
         if not network_available():
             raise ModelUnavailable(
@@ -163,6 +176,32 @@ def resolve_model(name: str | None) -> str:
             "download it."
         )
     return _download(requested, origin)
+
+
+def names_a_model(name: str | None) -> bool:
+    """Whether the user named a model (``--model``, else ``$REAL2SIM_MODEL``) that is not
+    "none": such a model must load, or the run fails with the reason (never a silent skip)."""
+    chosen = (name or "").strip() or os.environ.get(MODEL_ENVIRONMENT_VARIABLE, "").strip()
+    return bool(chosen) and chosen.lower() not in NO_MODEL_WORDS
+
+
+def _default_model() -> str:
+    """``yolov8n.pt`` where it is local or can be downloaded, else the shipped int8 export."""
+    origin = f"the default, as neither --model nor ${MODEL_ENVIRONMENT_VARIABLE} is set"
+    weights_dir = _ultralytics_weights_dir()
+    for folder in (Path.cwd(), weights_dir):
+        if folder is not None and (folder / DEFAULT_MODEL).is_file():
+            return str(folder / DEFAULT_MODEL)
+    if network_available():
+        with contextlib.suppress(ModelUnavailable):
+            return _download(DEFAULT_MODEL, origin)
+    if SHIPPED_MODEL.is_file():
+        return str(SHIPPED_MODEL)
+    raise ModelUnavailable(
+        f"no local weights for the default model {DEFAULT_MODEL!r} ({origin}), no network to "
+        f"download it, and the shipped {SHIPPED_MODEL.name} is missing from {SHIPPED_MODEL.parent}"
+        f" (reinstall real2sim). {_FIX}."
+    )
 
 
 def model_format(path: str | os.PathLike[str]) -> str:

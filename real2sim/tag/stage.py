@@ -309,7 +309,7 @@ class TagStage:
             raise StageNotRun(
                 f"tagging skipped: {problem}",
                 "skipped",
-                "no detector weights (see the warning above); the DOM is made untagged",
+                "no detector (see the warning above); the DOM is made untagged",
             ) from None
 
     def figures_when_unchanged(self, figures: dict[str, Any]) -> dict[str, Any]:
