@@ -70,6 +70,8 @@ class BuildConfig:
     """S: episode e uses seed S+e."""
     accept_low: bool = False
     """Apply tagging's low-confidence room guesses too (see TagConfig.accept_low)."""
+    require_rooms: bool = False
+    """Fail instead of the room fallback (see DomifyConfig.require_rooms)."""
     force: bool = False
     """Redo every stage even when its inputs did not change."""
     poses_config: PosesConfig | None = None
@@ -451,6 +453,7 @@ def _domify_config(config: BuildConfig) -> DomifyConfig:
         steps=config.steps,
         episodes=config.episodes,
         seed=config.seed,
+        require_rooms=config.require_rooms,
     )
 
 

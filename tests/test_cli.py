@@ -447,7 +447,7 @@ BAD_DOMIFY = {
         ["object 'unicorn' is not in the paper's table", "--habits"],
     ),
     "named-object-without-rooms": (
-        _with_options("--objects", "mug,toothbrush"),
+        _with_options("--objects", "mug,toothbrush", "--require-rooms"),
         [
             "object 'toothbrush' cannot be placed: none of its rooms (Bedroom, Bathroom) is in the "
             "graph (graph rooms: Gym, Kitchen, Lounge)"

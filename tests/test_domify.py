@@ -3,6 +3,7 @@ scenarios and habits files, checked as properties on random graphs and on small 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import random
@@ -464,19 +465,40 @@ def test_default_objects_without_rooms_are_skipped_with_a_warning() -> None:
 def test_named_object_without_rooms_is_an_error(config: domify.DomifyConfig) -> None:
     graph = lab_graph()  # no Gym
     with pytest.raises(GraphError) as caught:
-        domify.run(config, scene_graph_document(graph))
+        domify.run(dataclasses.replace(config, require_rooms=True), scene_graph_document(graph))
     assert str(caught.value).startswith(
         "object 'dumbbells' cannot be placed: none of its rooms (Gym) is in the graph "
         "(graph rooms: Bathroom, Kitchen, Lounge, Office)"
     )
 
 
-def test_graph_without_rooms_places_nothing_unless_random() -> None:
+def test_named_object_without_rooms_falls_back_to_the_room_less_nodes() -> None:
+    graph = lab_graph()  # no Gym; its corridor has no room
+    unknown = [node for node, room in graph.nodes(data="room") if not room]
+    result = domify.run(
+        domify.DomifyConfig(objects=("dumbbells", "mug"), steps=5, episodes=2),
+        scene_graph_document(graph),
+    )
+    params = result.document["params"]
+    assert params["room_fallback"] == {"objects": ["dumbbells"], "nodes": "unknown-room"}
+    for episode in result.document["episodes"]:
+        assert set(episode["paths"]["dumbbells"]) <= set(unknown)
+    assert any("dumbbells" in line and "rooms set" in line for line in result.warnings)
+    documents.check_dom(result.document)
+
+
+def test_graph_without_rooms_still_gets_a_dom_unless_rooms_are_required() -> None:
     graph = line_graph(4, [None] * 4)
+    config = domify.DomifyConfig(steps=5, episodes=1)
     with pytest.raises(GraphError, match="no object can be placed: the graph has no node in any"):
-        domify.run(domify.DomifyConfig(steps=5, episodes=1), scene_graph_document(graph))
+        domify.run(dataclasses.replace(config, require_rooms=True), scene_graph_document(graph))
+    result = domify.run(config, scene_graph_document(graph))
+    assert len(result.document["objects"]) == 21  # every object, on any node
+    assert result.document["params"]["room_fallback"]["nodes"] == "any"
+    assert result.document["skipped_objects"] == []
     document = make_dom(graph, scenario="random", steps=5, episodes=1)
     assert len(document["objects"]) == 21
+    assert "room_fallback" not in document["params"]  # random needs no rooms
 
 
 def test_unknown_object_without_habits_is_an_error() -> None:

@@ -54,6 +54,9 @@ class DomifyConfig:
     """E, episodes."""
     seed: int = 0
     """S: episode e uses seed S+e (routine: S+1 for every episode)."""
+    require_rooms: bool = False
+    """Refuse (GraphError) instead of the room fallback: an object the user named whose rooms
+    the graph lacks, or no placeable object at all."""
 
 
 def normalise_scenario(name: str) -> str:

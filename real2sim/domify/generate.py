@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 from real2sim import documents
 from real2sim.domify.config import DomifyConfig, PortableObject, episode_seed
 from real2sim.domify.limits import check_counts, check_dom_size
-from real2sim.domify.objects import placeable_objects, resolve_objects
+from real2sim.domify.objects import RoomFallback, placeable_objects, resolve_objects
 from real2sim.domify.paths import STAY_CHOICES, ShortestPaths, object_path
 
 if TYPE_CHECKING:
@@ -40,7 +40,9 @@ def run(
     objects = resolve_objects(config, graph)
     warnings: list[str] = []
     component_of = _components(graph, warnings)
-    placeable, skipped = placeable_objects(config, objects, graph)
+    placeable, skipped, fallback = placeable_objects(config, objects, graph)
+    if fallback is not None:
+        warnings.append(_fallback_warning(fallback, graph))
     if skipped:
         warnings.append(
             f"skipped {len(skipped)} of the default objects whose rooms the graph lacks: "
@@ -61,6 +63,8 @@ def run(
             "episodes": config.episodes,
             "seed": config.seed,
             "stay_choices": list(STAY_CHOICES),
+            # Only when used, so DOMs that need no fallback keep their bytes.
+            **({"room_fallback": fallback.as_params()} if fallback is not None else {}),
         },
         inputs=inputs,
         graph=graph_data,
@@ -89,6 +93,24 @@ def run(
         objects=tuple(obj for obj, _ in placeable),
         skipped=tuple(skipped),
         warnings=tuple(warnings),
+    )
+
+
+def _fallback_warning(fallback: RoomFallback, graph: nx.Graph) -> str:
+    shown_objects = ", ".join(fallback.objects[:10]) + (
+        " ..." if len(fallback.objects) > 10 else ""
+    )
+    if fallback.nodes == "any":
+        where = f"any of the {graph.number_of_nodes()} nodes (no node has a room their rooms name)"
+    else:
+        unknown = [str(node) for node, room in graph.nodes(data="room") if not room]
+        more = " ..." if len(unknown) > 8 else ""
+        where = f"the nodes whose room is unknown ({', '.join(unknown[:8])}{more})"
+    return (
+        f"the graph has none of the rooms of {len(fallback.objects)} object(s) ({shown_objects}), "
+        f"so they may go to {where}. Give the nodes their rooms ('real2sim rooms set NODE ROOM', a "
+        "capture manifest, or tagging) for the paper's placement; --require-rooms makes this an "
+        "error."
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from real2sim.domify.config import DomifyConfig, PortableObject
@@ -104,17 +105,35 @@ def destinations(obj: PortableObject, graph: nx.Graph) -> list[str]:
     return [node for node, room in graph.nodes(data="room") if room in rooms or node in nodes]
 
 
+@dataclass(frozen=True)
+class RoomFallback:
+    """Objects placed without their rooms, because the graph lacks them: where they went."""
+
+    objects: tuple[str, ...]
+    nodes: str
+    """"unknown-room" (the nodes whose room is not known) or "any" (no node has a room)."""
+
+    def as_params(self) -> dict[str, Any]:
+        return {"objects": list(self.objects), "nodes": self.nodes}
+
+
 def placeable_objects(
     config: DomifyConfig, objects: list[PortableObject], graph: nx.Graph
-) -> tuple[list[tuple[PortableObject, list[str]]], list[dict[str, str]]]:
-    """The objects that can be placed, each with its destinations, and the default objects
-    skipped (the paper's table has rooms many graphs lack). An object the user named that
-    cannot be placed, or no placeable object at all, is a GraphError."""
+) -> tuple[list[tuple[PortableObject, list[str]]], list[dict[str, str]], RoomFallback | None]:
+    """The objects that can be placed, each with its destinations, the default objects
+    skipped (the paper's table has rooms many graphs lack), and the room fallback if one was
+    needed.
+
+    A DOM is made every time: an object the user named whose rooms the graph lacks, or every
+    object when none can be placed, goes to the nodes whose room is unknown (or to any node
+    when no node has a room), recorded as the fallback. Only ``require_rooms`` makes that a
+    GraphError."""
     user_named = set(config.object_scenarios) | set(config.habits or {})
     if config.objects is not None:
         user_named |= {object_id(name) for name in config.objects}
     placeable: list[tuple[PortableObject, list[str]]] = []
     skipped: list[dict[str, str]] = []
+    unplaced: list[PortableObject] = []
     graph_rooms = sorted({room for _, room in graph.nodes(data="room") if room})
     for obj in objects:
         candidates = destinations(obj, graph)
@@ -127,15 +146,31 @@ def placeable_objects(
             f"(graph rooms: {', '.join(graph_rooms) or 'none'})"
         )
         if obj.name in user_named:
-            raise GraphError(
-                f"object {shown(obj.name)} cannot be placed: {reason}. Give nodes rooms, name "
-                "other rooms or nodes in a habits file, or use --scenario random."
-            )
+            if config.require_rooms:
+                raise GraphError(
+                    f"object {shown(obj.name)} cannot be placed: {reason}. Give nodes rooms "
+                    "('real2sim rooms set', a capture manifest, tagging), name other rooms or "
+                    "nodes in a habits file, or use --scenario random."
+                )
+            unplaced.append(obj)
+            continue
         skipped.append({"name": obj.name, "reason": reason})
-    if not placeable:
-        raise GraphError(
-            "no object can be placed: the graph has no node in any object's rooms "
-            f"(graph rooms: {', '.join(graph_rooms) or 'none'}). Give nodes rooms "
-            "(import with --regions, a capture manifest, or tagging), or use --scenario random."
-        )
-    return placeable, skipped
+    if not placeable and not unplaced:
+        if config.require_rooms:
+            raise GraphError(
+                "no object can be placed: the graph has no node in any object's rooms "
+                f"(graph rooms: {', '.join(graph_rooms) or 'none'}). Give nodes rooms ('real2sim "
+                "rooms set', a capture manifest, tagging), or use --scenario random."
+            )
+        unplaced = [obj for obj in objects]
+        skipped = []
+    if not unplaced:
+        return placeable, skipped, None
+    fallback_nodes = [node for node, room in graph.nodes(data="room") if not room]
+    where = "unknown-room" if fallback_nodes and graph_rooms else "any"
+    if where == "any":
+        fallback_nodes = list(graph.nodes)
+    if not fallback_nodes:  # every node has a room, none of these objects' rooms
+        fallback_nodes, where = list(graph.nodes), "any"
+    placeable.extend((obj, fallback_nodes) for obj in unplaced)
+    return placeable, skipped, RoomFallback(tuple(obj.name for obj in unplaced), where)
