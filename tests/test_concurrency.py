@@ -164,3 +164,12 @@ def test_no_wait_refuses_at_once_naming_the_writer(tmp_path: Path, command: str)
     assert f"lab_photos/{WORKSPACE}: the run in PID {os.getpid()} is writing" in text, text
     assert "REAL2SIM_NO_WAIT" in text, text
     assert (workspace / "workspace.json").read_bytes() == index
+
+
+def test_the_no_wait_flag_is_the_variable(tmp_path: Path) -> None:
+    workspace = built(tmp_path)
+    with Workspace(workspace).locked():
+        process = start("--no-wait", "domify", "-s", "random", *FAST, cwd=tmp_path)
+        code, _, err = finish(process)
+    assert code == 1, err
+    assert f"the run in PID {os.getpid()} is writing" in " ".join(err.split())

@@ -4,6 +4,7 @@ turns every real2sim error into one red line and an exit status."""
 from __future__ import annotations
 
 import functools
+import os
 from collections.abc import Callable
 from typing import Annotated, Any, TypeVar
 
@@ -87,12 +88,22 @@ def main_options(
         int, typer.Option("--verbose", "-v", count=True, help="More detail; tracebacks on errors.")
     ] = 0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Only errors.")] = False,
+    no_wait: Annotated[
+        bool,
+        typer.Option(
+            "--no-wait",
+            help="If another real2sim run is writing the workspace, fail at once instead of "
+            "waiting for it (also $REAL2SIM_NO_WAIT=1).",
+        ),
+    ] = False,
     version: Annotated[
         bool,
         typer.Option("--version", callback=_version, is_eager=True, help="Print the version."),
     ] = False,
 ) -> None:
     verbosity.level = -1 if quiet else verbose
+    if no_wait:  # read where the lock is taken (real2sim.writing), whichever command runs
+        os.environ["REAL2SIM_NO_WAIT"] = "1"
 
 
 def main() -> None:
