@@ -183,6 +183,16 @@ def test_a_rerun_tags_nothing_loads_no_model_and_gives_the_same_bytes(
     assert documents.dumps(again.graph_document) == documents.dumps(first.graph_document)
 
 
+def test_without_the_cache_every_image_is_tagged_again_with_the_same_result(
+    tagged: dict[str, Any], office: dict[str, Any], config: tag.TagConfig
+) -> None:
+    # What `tag --force` does (issue 12: it used to answer every image from the cache).
+    again = tag.run(config, office["graph"], office["images"], office["cache"], use_cache=False)
+    first: tag.TagResult = tagged["result"]
+    assert (again.tagged, again.cached) == (17, 0)
+    assert documents.dumps(again.detections) == documents.dumps(first.detections)
+
+
 def test_one_worker_gives_the_same_documents(
     tagged: dict[str, Any], office: dict[str, Any], yolo_model: Path, tmp_path: Path
 ) -> None:
