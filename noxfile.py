@@ -11,7 +11,8 @@ nox.options.default_venv_backend = "venv"
 @nox.session
 def tests(session: nox.Session) -> None:
     """The test suite: real model, real photos, real pycolmap (../shared beside the repo)."""
-    session.install("-e", ".[test]")
+    # The optional agents' extras too, so their tests run here instead of skipping.
+    session.install("-e", ".[test,llm,embed]")
     session.run("pytest", *session.posargs)
 
 
