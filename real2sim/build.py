@@ -270,6 +270,11 @@ def composite_object(
     poses = workspace.output_in_chain(parent, "poses")
     if poses is not None:
         inputs["poses"] = pipeline.workspace_input(workspace, poses, "poses")
+    # The newest DOM of this very revision: objects go to the nodes it puts them at, and the
+    # composite revision names the DOM it was made for.
+    dom = next((d for d in reversed(workspace.index["doms"]) if d["revision"] == parent.id), None)
+    if dom is not None:
+        inputs["dom"] = pipeline.workspace_input(workspace, workspace.root / dom["file"], "dom")
     assets = workspace.root / OBJECTS_DIRNAME
     photos = workspace.photos
     if not (assets / name).is_dir() and photos is not None:

@@ -43,7 +43,7 @@ OBJECTS_DIRNAME = "objects"
 """Folder (in the workspace or the photo folder) of object cutouts: objects/<name>/*.png."""
 OWN_FOLDERS = (
     "images", "revisions", "doms", "composites", "policies", "results", "poses", "detections",
-    "colmap", "tag", "previews", "logs",
+    "colmap", "tag", "previews", "logs", "renders",
 )  # fmt: skip
 """The folders real2sim makes in a workspace (the only ones swept of dead runs' leftovers)."""
 REVISION_NAME = re.compile(r"head(?:~(\d+))?|r?(\d+)(?:-[a-z-]+)?")

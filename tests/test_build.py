@@ -257,7 +257,8 @@ def test_composite_finds_the_workspace_and_the_bundled_cutout(
     assert "is not tagged" in result.stderr.replace("\n", " ")
     summary = json.loads(result.stdout)
     assert summary["stages"][0]["status"] == "done"
-    assert summary["stages"][0]["figures"]["composites"] == 14
+    # The toothbrush goes only to the nodes its rooms (Bedroom, Bathroom) have: the bathroom.
+    assert summary["stages"][0]["figures"]["composites"] == 2
     workspace = photos / WORKSPACE
     # One folder per run, named by its key: an older run's files are never overwritten.
     assert len(list((workspace / "composites" / "toothbrush").glob("*/data.yaml"))) == 1

@@ -12,6 +12,9 @@ from real2sim.cli.app import app, command, main, reports_errors
 from real2sim.cli import pipeline  # noqa: F401  (registers ingest ... domify)
 
 # isort: split
+from real2sim.cli import render  # noqa: F401  (registers render)
+
+# isort: split
 from real2sim.cli import rooms  # noqa: F401  (registers rooms, rooms set/unset/accept)
 
 # isort: split

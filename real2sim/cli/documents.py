@@ -303,6 +303,14 @@ def _draw_node_views(
         build.detections_of,
         "detections; run 'real2sim tag' first (or name a tag revision).",
     )
+    # The revision's graph too, so the node's composites (synthetic views) are shown, marked.
+    graph = documents.read_document(
+        found.revision_path(found.resolve_revision(revision_name or "head")), "scene-graph"
+    )["graph"]
     return tag.draw_node_views(
-        documents.read_document(detections, expected="detections"), found.images_dir, node, output
+        documents.read_document(detections, expected="detections"),
+        found.images_dir,
+        node,
+        output,
+        graph=graph,
     )

@@ -44,6 +44,7 @@ from real2sim.cli.output import (
 from real2sim.composite.config import CompositeConfig
 from real2sim.console import info, warn
 from real2sim.domify import DomifyConfig
+from real2sim.errors import Real2SimError
 from real2sim.ingest.stage import IngestConfig
 from real2sim.pipeline import default_of
 from real2sim.poses.stage import CameraMode, Matcher, PosesConfig
@@ -111,6 +112,12 @@ def build(
     seed: Annotated[int, described(DomifyConfig, "seed", "--seed")] = default_of(
         DomifyConfig, "seed"
     ),
+    accept_low: Annotated[bool, described(BuildConfig, "accept_low", "--accept-low")] = default_of(
+        BuildConfig, "accept_low"
+    ),
+    require_rooms: Annotated[
+        bool, described(DomifyConfig, "require_rooms", "--require-rooms")
+    ] = default_of(DomifyConfig, "require_rooms"),
     force: Annotated[bool, described(BuildConfig, "force", "--force")] = default_of(
         BuildConfig, "force"
     ),
@@ -135,10 +142,17 @@ def build(
         steps=steps,
         episodes=episodes,
         seed=seed,
+        accept_low=accept_low,
+        require_rooms=require_rooms,
         force=force,
     )
-    with ImageProgress() as bars:
-        found, reports = stage.run(config, bars.stage, on_wait=warn)
+    try:
+        with ImageProgress() as bars:
+            found, reports = stage.run(config, bars.stage, on_wait=warn)
+    except Real2SimError as problem:
+        if problem.stages_so_far:  # what was done before the failure, and its warnings
+            show_stages(problem.stages_so_far, "real2sim build (stopped)")
+        raise
     show_stages(reports, "real2sim build")
     if all(report.status in ("unchanged", "skipped") for report in reports):
         info("[cyan]nothing to do:[/] the photos and parameters did not change.")
@@ -283,6 +297,12 @@ def composite(
     no_shadow: Annotated[
         bool, described(CompositeConfig, "shadow", "--no-shadow", extra="--no-shadow turns it off.")
     ] = not default_of(CompositeConfig, "shadow"),
+    anywhere: Annotated[bool, described(CompositeConfig, "anywhere", "--anywhere")] = default_of(
+        CompositeConfig, "anywhere"
+    ),
+    min_source_conf: Annotated[
+        float, described(CompositeConfig, "min_source_conf", "--min-source-conf")
+    ] = default_of(CompositeConfig, "min_source_conf"),
     workspace: WorkspaceOption = None,
     as_json: JsonOption = False,
 ) -> None:
@@ -302,6 +322,8 @@ def composite(
         seed=seed,
         blend=blend,  # type: ignore[arg-type]
         shadow=not no_shadow,
+        anywhere=anywhere,
+        min_source_conf=min_source_conf,
     )
     with found.locked(on_wait=warn):
         with ImageProgress("composite") as progress:
@@ -342,6 +364,9 @@ def domify(
     seed: Annotated[int, described(DomifyConfig, "seed", "--seed")] = default_of(
         DomifyConfig, "seed"
     ),
+    require_rooms: Annotated[
+        bool, described(DomifyConfig, "require_rooms", "--require-rooms")
+    ] = default_of(DomifyConfig, "require_rooms"),
     output: Annotated[
         Path | None,
         typer.Option(
@@ -369,8 +394,12 @@ def domify(
         steps=steps,
         episodes=episodes,
         seed=seed,
+        require_rooms=require_rooms,
     )
     path = stage.file_argument(graph)
+    shadowed = stage.revision_name_shadows_a_file(graph)
+    if shadowed:
+        warn(shadowed)
     if path is not None:
         extra_inputs = [documents.file_input(habits, "habits")] if habits else []
         written, result = stage.run_file(config, path, output, extra_inputs)

@@ -75,23 +75,30 @@ def feather(alpha: np.ndarray, size: int) -> np.ndarray:
     return cv2.GaussianBlur(hard, (0, 0), sigma)
 
 
-def contact_shadow(canvas: np.ndarray, alpha: np.ndarray, box: tuple[int, int, int, int]) -> None:
-    """Darken, in place, a soft ellipse under the object's base: a contact shadow."""
+SHADOW_STRENGTH = 0.45
+"""How much the contact shadow darkens the surface at its centre."""
+
+
+def shadow_mask(
+    alpha: np.ndarray, box: tuple[int, int, int, int], canvas_shape: tuple[int, ...]
+) -> tuple[tuple[int, int, int, int], np.ndarray] | None:
+    """A soft ellipse under the object's base, as (the region it covers in the canvas, its
+    darkening there, 0 to SHADOW_STRENGTH); None for an object with no visible base."""
     import cv2
     import numpy as np
 
     x1, y1 = box[0], box[1]
-    height, width = canvas.shape[:2]
+    height, width = canvas_shape[:2]
     rows = np.nonzero(alpha.max(axis=1) > 127)[0]
     if len(rows) == 0:
-        return
+        return None
     last = int(rows[-1])
     bottom = y1 + last
     # The base: the lowest eighth of the object's rows.
     base_rows = alpha[max(0, last - max(1, len(rows) // 8)) : last + 1]
     base_cols = np.nonzero(base_rows.max(axis=0) > 127)[0]
     if len(base_cols) == 0:
-        return
+        return None
     left, right = x1 + int(base_cols[0]), x1 + int(base_cols[-1])
     half_w = max(2.0, 0.6 * (right - left + 1))
     half_h = max(1.5, 0.18 * (right - left + 1))
@@ -100,7 +107,7 @@ def contact_shadow(canvas: np.ndarray, alpha: np.ndarray, box: tuple[int, int, i
     rx1, ry1 = max(0, math.floor(centre[0] - pad)), max(0, math.floor(centre[1] - pad))
     rx2, ry2 = min(width, math.ceil(centre[0] + pad)), min(height, math.ceil(centre[1] + pad))
     if rx2 <= rx1 or ry2 <= ry1:
-        return
+        return None
     mask = np.zeros((ry2 - ry1, rx2 - rx1), np.float32)
     cv2.ellipse(
         mask,
@@ -114,10 +121,18 @@ def contact_shadow(canvas: np.ndarray, alpha: np.ndarray, box: tuple[int, int, i
         cv2.LINE_AA,
         4,
     )
-    mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, 0.5 * half_h))
-    region = canvas[ry1:ry2, rx1:rx2].astype(np.float32)
-    region *= (1.0 - 0.45 * mask)[:, :, None]
-    canvas[ry1:ry2, rx1:rx2] = np.clip(np.rint(region), 0, 255).astype(np.uint8)
+    soft: np.ndarray = cv2.GaussianBlur(mask, (0, 0), max(1.0, 0.5 * half_h))
+    return (rx1, ry1, rx2, ry2), SHADOW_STRENGTH * soft
+
+
+def darken(canvas: np.ndarray, region: tuple[int, int, int, int], mask: np.ndarray) -> None:
+    """Darken ``region`` of ``canvas`` in place by ``mask`` (0: unchanged, 1: black)."""
+    import numpy as np
+
+    rx1, ry1, rx2, ry2 = region
+    pixels = canvas[ry1:ry2, rx1:rx2].astype(np.float32)
+    pixels *= (1.0 - mask)[:, :, None]
+    canvas[ry1:ry2, rx1:rx2] = np.clip(np.rint(pixels), 0, 255).astype(np.uint8)
 
 
 def blend(

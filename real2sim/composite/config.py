@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, get_args
@@ -31,8 +32,13 @@ class CompositeConfig:
     box: tuple[int, int, int, int] | None = None
     """x1, y1, x2, y2 of the object in the ``cutout`` photo (GrabCut starts from it); None: the
     whole frame."""
+    min_source_conf: float = 0.5
+    """Smallest confidence of a detection in the capture that may become the object's picture
+    (when neither a cutout nor an asset is given): below it, the detector may be naming
+    something else (an orange waste bin called a cup at 0.34)."""
     nodes: tuple[str, ...] | None = None
-    """The nodes to paste into; None: every node with photos."""
+    """The nodes to paste into; None: the nodes the DOM (or the object's rooms) can put it at,
+    or, for an object the room table does not know, every node."""
     per_node: int = 2
     """Composites made at each node."""
     seed: int = 0
@@ -44,8 +50,11 @@ class CompositeConfig:
     shadow: bool = True
     """Darken the surface under the object with a soft contact shadow."""
     supports: tuple[str, ...] | None = None
-    """Support classes to put the object on, best first; None: the object's entry in
-    SUPPORT_PREFERENCES (or DEFAULT_SUPPORTS). An empty tuple: always the lower image part."""
+    """Detected support classes to put the object on, best first; None: the object's entry in
+    SUPPORT_PREFERENCES (or DEFAULT_SUPPORTS). An empty tuple: none (only fitted planes)."""
+    anywhere: bool = False
+    """Where a view shows no support (no detected support, no fitted plane), put the object on
+    the lower part of the image instead of skipping the view."""
     size: float | None = None
     """The object's longest side in metres; None: from OBJECT_SIZES."""
     distance: float = 1.0
@@ -69,8 +78,22 @@ def config_params(config: CompositeConfig) -> dict[str, Any]:
             params[name] = list(params[name])
     params["distance"] = float(config.distance)
     params["colour_match"] = float(config.colour_match)
+    params["min_source_conf"] = float(config.min_source_conf)
     params["rotation"] = float(config.rotation)
     return params
+
+
+def config_from_params(params: Mapping[str, Any]) -> CompositeConfig:
+    """The configuration a composites document's ``params`` record (the inverse of
+    :func:`config_params`); fields it does not name keep their defaults."""
+    known = {f.name for f in dataclasses.fields(CompositeConfig)}
+    values = {key: value for key, value in params.items() if key in known}
+    for name in ("box", "nodes", "supports"):
+        if values.get(name) is not None:
+            values[name] = tuple(values[name])
+    if values.get("cutout") is not None:
+        values["cutout"] = Path(values["cutout"])
+    return CompositeConfig(**values)
 
 
 def check_config(config: CompositeConfig, photos_dir: Path | None) -> str:
@@ -93,6 +116,12 @@ def check_config(config: CompositeConfig, photos_dir: Path | None) -> str:
     return name
 
 
+def _cut(value: Any) -> str:
+    """A user's value for a message, at most 200 characters."""
+    text = repr(value)
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
 def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
@@ -100,14 +129,14 @@ def _is_int(value: Any) -> bool:
 def _check_choices(config: CompositeConfig, photos_dir: Path | None) -> None:
     """The counts, the seed and the named choices (blend, resolution)."""
     if not _is_int(config.per_node) or config.per_node < 1:
-        raise InputError(f"--per-node must be a positive number, got {config.per_node!r}.")
+        raise InputError(f"--per-node must be a positive number, got {_cut(config.per_node)}.")
     if not _is_int(config.seed):
-        raise InputError(f"--seed must be an integer, got {config.seed!r}.")
+        raise InputError(f"--seed must be an integer, got {_cut(config.seed)}.")
     if config.blend not in BLENDS:
-        raise InputError(f"--blend must be one of {', '.join(BLENDS)}, got {config.blend!r}.")
+        raise InputError(f"--blend must be one of {', '.join(BLENDS)}, got {_cut(config.blend)}.")
     if config.resolution not in RESOLUTIONS:
         raise InputError(
-            f"resolution must be one of {', '.join(RESOLUTIONS)}, got {config.resolution!r}."
+            f"resolution must be one of {', '.join(RESOLUTIONS)}, got {_cut(config.resolution)}."
         )
     if config.resolution == "original" and photos_dir is None:
         raise InputError(
@@ -129,13 +158,14 @@ def _check_box(config: CompositeConfig) -> None:
     if len(box) != 4 or not all(_is_int(v) for v in box) or box[0] >= box[2] or (box[1] >= box[3]):
         raise InputError(
             f"--box must be four integers x1,y1,x2,y2 with x1 < x2 and y1 < y2 (pixels of "
-            f"the cutout photo), got {config.box!r}."
+            f"the cutout photo), got {_cut(config.box)}."
         )
 
 
 def _check_numbers(config: CompositeConfig) -> None:
     """The bounded numbers (colour_match, rotation) and the lengths in metres."""
     for label, value, low, high in (
+        ("--min-source-conf", config.min_source_conf, 0.0, 1.0),
         ("colour_match", config.colour_match, 0.0, 1.0),
         ("rotation", config.rotation, 0.0, 45.0),
     ):
@@ -144,7 +174,9 @@ def _check_numbers(config: CompositeConfig) -> None:
             or not isinstance(value, (int, float))
             or not (low <= float(value) <= high)
         ):
-            raise InputError(f"{label} must be a number from {low:g} to {high:g}, got {value!r}.")
+            raise InputError(
+                f"{label} must be a number from {low:g} to {high:g}, got {_cut(value)}."
+            )
     metres: tuple[tuple[str, float | None], ...] = (
         ("size", config.size),
         ("distance", config.distance),
@@ -157,4 +189,4 @@ def _check_numbers(config: CompositeConfig) -> None:
             or not isinstance(amount, (int, float))
             or not (math.isfinite(float(amount)) and float(amount) > 0)
         ):
-            raise InputError(f"{label} must be a positive number of metres, got {amount!r}.")
+            raise InputError(f"{label} must be a positive number of metres, got {_cut(amount)}.")

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from real2sim import documents
 from real2sim.composite.boxes import intersection, round_box
 from real2sim.composite.config import CompositeConfig
+from real2sim.composite.look import Look, view_look
 from real2sim.composite.objects import OBJECT_CLASSES, class_name
 from real2sim.composite.segment import cutout_from_alpha, has_alpha, segment
 from real2sim.composite.views import View, load_view
@@ -24,7 +25,6 @@ if TYPE_CHECKING:
 
 # Cutouts from the capture: how many detections to take, and what makes one usable.
 CAPTURE_CUTOUTS = 3
-_MIN_SOURCE_CONFIDENCE = 0.3
 _MIN_SOURCE_SIDE = 16
 _MAX_SOURCE_COVERED = 0.2
 _BORDER_FRACTION = 0.01
@@ -49,6 +49,8 @@ class Cutout:
     capture (what it looks like at this capture's distances)."""
     view: tuple[str, str] | None = None
     """(node, photo path) of the capture view it was cut from."""
+    look: Look | None = None
+    """The blur and noise of the photo it was cut from (a capture cutout)."""
 
 
 def find_cutouts(
@@ -77,18 +79,30 @@ def find_cutouts(
     return _capture_cutouts(classes, all_views, config, images_dir, photos_dir, warnings)
 
 
-def missing_cutout(name: str, classes: Sequence[str], assets_dir: Path | None) -> InputError:
-    """The error for an object no source has a picture of: the three ways to give one."""
+def missing_cutout(
+    name: str, classes: Sequence[str], assets_dir: Path | None, low: tuple[float, float] | None
+) -> InputError:
+    """The error for an object no source has a picture of: the three ways to give one.
+    ``low`` is (the best confidence refused, the threshold) when the capture's detections
+    were refused for their confidence."""
     folder = (Path(assets_dir) / name) if assets_dir is not None else Path("objects") / name
     # Whether the detector knows the class is not known here (the tags do not list the
     # model's classes): name the classes looked for and let the user judge.
     known = name in OBJECT_CLASSES
     looked_for = "/".join(OBJECT_CLASSES.get(name) or classes)
-    capture = (
-        f"(3) photograph it in place: the capture has no usable detection of {looked_for} "
-        "(confident, not hidden, not cut by the frame), so add photos that show it clearly and "
-        "run 'real2sim tag' again"
-    )
+    if low is not None:
+        capture = (
+            f"(3) photograph it in place: the capture's best detection of {looked_for} has "
+            f"confidence {low[0]:.2f}, under --min-source-conf {low[1]:g}, so it may be "
+            "something else; add photos that show it clearly and run 'real2sim tag' again, "
+            "or lower --min-source-conf if it is the object"
+        )
+    else:
+        capture = (
+            f"(3) photograph it in place: the capture has no usable detection of {looked_for} "
+            "(confident, not hidden, not cut by the frame), so add photos that show it clearly "
+            "and run 'real2sim tag' again"
+        )
     if not known:
         capture += f" (only if {looked_for!r} is a class of your detector, e.g. COCO's cup)"
     return InputError(
@@ -189,7 +203,7 @@ def _capture_cutouts(
     classes (see :func:`_source_candidates`); objects cut by the frame's edge only when no
     whole one can be segmented."""
     wanted = {class_name(c) for c in classes}
-    candidates = _source_candidates(wanted, all_views)
+    candidates = _source_candidates(wanted, all_views, config.min_source_conf)
     cutouts: list[Cutout] = []
     refused = 0
     for whole in (True, False):
@@ -220,16 +234,34 @@ def _capture_cutouts(
     return cutouts
 
 
-def _source_candidates(wanted: set[str], all_views: Mapping[str, list[View]]) -> list[_Candidate]:
-    """The detections of the wanted classes that are confident, big enough and not hidden by
-    a neighbour, best first: whole objects, then by confidence."""
+def best_refused_confidence(
+    classes: Sequence[str], all_views: Mapping[str, list[View]], threshold: float
+) -> float | None:
+    """The best confidence among the capture's detections of ``classes`` under ``threshold``
+    (None when there is none): what the error says when no detection was confident enough."""
+    wanted = {class_name(c) for c in classes}
+    low = [
+        float(d["confidence"])
+        for node_views in all_views.values()
+        for view in node_views
+        for d in view.detections
+        if class_name(d["class"]) in wanted and float(d["confidence"]) < threshold
+    ]
+    return max(low, default=None)
+
+
+def _source_candidates(
+    wanted: set[str], all_views: Mapping[str, list[View]], threshold: float
+) -> list[_Candidate]:
+    """The detections of the wanted classes that are confident (at least ``threshold``), big
+    enough and not hidden by a neighbour, best first: whole objects, then by confidence."""
     found: list[_Candidate] = []
     for node_views in all_views.values():
         for view in node_views:
             for detection in view.detections:
                 if class_name(detection["class"]) not in wanted:
                     continue
-                candidate = _candidate(view, detection)
+                candidate = _candidate(view, detection, threshold)
                 if candidate is not None:
                     found.append(candidate)
     found.sort(
@@ -238,12 +270,12 @@ def _source_candidates(wanted: set[str], all_views: Mapping[str, list[View]]) ->
     return found
 
 
-def _candidate(view: View, detection: Mapping[str, Any]) -> _Candidate | None:
+def _candidate(view: View, detection: Mapping[str, Any], threshold: float) -> _Candidate | None:
     """``detection`` as a candidate, or None when it is unsure, small or partly hidden."""
     confidence = float(detection["confidence"])
     x1, y1, x2, y2 = (float(v) for v in detection["box"])
     smallest = _MIN_SOURCE_SIDE * max(1.0, view.width / 640)
-    if confidence < _MIN_SOURCE_CONFIDENCE or min(x2 - x1, y2 - y1) < smallest:
+    if confidence < threshold or min(x2 - x1, y2 - y1) < smallest:
         return None
     area = (x2 - x1) * (y2 - y1)
     # Boxes of a similar size that overlap it hide part of it (the next bottle in a row); a
@@ -306,4 +338,5 @@ def _cut_detection(candidate: _Candidate, pixels: np.ndarray) -> Cutout | None:
         context=context,
         width_fraction=max(bgra.shape[:2]) / width,
         view=(view.node, view.path),
+        look=view.look if view.look is not None else view_look(pixels),
     )

@@ -51,48 +51,62 @@ class SupportSurface:
     """The highest point of the surface, as a fraction of the box height from its top."""
     bottom: float
     """The lowest point of the surface, as a fraction of the box height from its top."""
+    inset: float = 0.05
+    """How far in from the box's left and right sides the object stays, as a fraction of the
+    box width: the whole object stands on the surface, never across its edge."""
 
 
 SUPPORT_SURFACES: dict[str, SupportSurface] = {
     # COCO classes (YOLO calls most desks "dining table").
-    "dining table": SupportSurface(1.4, 0.10, 0.55),
-    "bed": SupportSurface(1.6, 0.20, 0.70),
-    "couch": SupportSurface(2.0, 0.35, 0.70),
-    "bench": SupportSurface(1.5, 0.15, 0.50),
-    "sink": SupportSurface(0.55, 0.05, 0.50),
+    "dining table": SupportSurface(1.4, 0.08, 0.45),
+    "bed": SupportSurface(1.6, 0.20, 0.60, 0.10),
+    "couch": SupportSurface(2.0, 0.40, 0.65, 0.12),
+    "chair": SupportSurface(0.45, 0.45, 0.65, 0.20),
+    "bench": SupportSurface(1.5, 0.15, 0.45),
+    "sink": SupportSurface(0.55, 0.02, 0.30, 0.10),
+    "toilet": SupportSurface(0.40, 0.05, 0.35, 0.20),
     # Classes of other detectors (open-vocabulary or custom models).
-    "desk": SupportSurface(1.4, 0.10, 0.55),
-    "table": SupportSurface(1.2, 0.10, 0.55),
-    "counter": SupportSurface(2.0, 0.05, 0.40),
-    "shelf": SupportSurface(0.9, 0.05, 0.40),
+    "desk": SupportSurface(1.4, 0.08, 0.45),
+    "table": SupportSurface(1.2, 0.08, 0.45),
+    "counter": SupportSurface(2.0, 0.03, 0.35),
+    "shelf": SupportSurface(0.9, 0.03, 0.30),
 }
-"""Support classes: real width and the band of the box where the surface is."""
+"""Support classes: real width, the band of the box where the surface is (a table's top, a
+chair's seat, a sink's rim, a toilet's lid) and the inset from its sides."""
 
 # A support class missing from SUPPORT_SURFACES (given with --supports) is taken for a table.
-_UNKNOWN_SURFACE = SupportSurface(1.2, 0.1, 0.55)
+_UNKNOWN_SURFACE = SupportSurface(1.2, 0.08, 0.45)
 
-DEFAULT_SUPPORTS: tuple[str, ...] = (
-    "dining table", "desk", "table", "counter", "bench", "bed", "couch",
-)  # fmt: skip
+_TABLES = ("dining table", "desk", "table")
+DEFAULT_SUPPORTS: tuple[str, ...] = (*_TABLES, "counter", "shelf", "bench", "bed", "couch")
 """Where an object without its own entry in :data:`SUPPORT_PREFERENCES` goes, best first."""
 
 SUPPORT_PREFERENCES: dict[str, tuple[str, ...]] = {
-    "toothbrush": ("sink", "counter"),
-    "mug": ("dining table", "desk", "table", "counter", "bench"),
+    "toothbrush": ("sink", "counter", "shelf"),
+    "mug": (*_TABLES, "counter", "shelf", "bench"),
     "bowl": ("dining table", "table", "counter", "desk"),
     "salt-and-pepper-shakers": ("dining table", "table", "counter"),
-    "water-bottle": ("dining table", "desk", "table", "counter", "bench"),
+    "water-bottle": (*_TABLES, "counter", "shelf", "bench"),
     "laptop": ("desk", "dining table", "table", "bed", "couch"),
-    "notebook": ("desk", "dining table", "table", "bed", "couch"),
+    "notebook": ("desk", "dining table", "table", "shelf", "bed", "couch"),
     "phone": ("desk", "dining table", "table", "counter", "bed", "couch", "bench"),
     "headphones": ("desk", "dining table", "table", "bed", "couch"),
-    "hat": ("bed", "couch", "bench", "dining table", "desk", "table"),
+    "hat": ("bed", "couch", "chair", "bench", "dining table", "desk", "table", "shelf"),
+    "charger": ("desk", "dining table", "table", "counter", "shelf", "bed"),
+    "smartwatch": ("desk", "dining table", "table", "shelf", "bed"),
+    "flash-drive": ("desk", "dining table", "table", "shelf"),
+    "portable-speaker": ("shelf", "desk", "dining table", "table", "counter", "couch"),
+    "playing-cards": ("dining table", "table", "desk", "couch"),
+    "dice": ("dining table", "table", "desk", "couch"),
     "first-aid-kit": ("counter", "shelf", "desk", "table", "dining table"),
+    "screwdriver": ("bench", "shelf", "counter", "table", "desk"),
+    "flashlight": ("bench", "shelf", "counter", "table", "desk"),
     "dumbbells": ("bench",),
     "jumprope": ("bench",),
 }
 """Object id -> the support classes it is put on, best first; the first class present in a
-view is used. Objects not listed use :data:`DEFAULT_SUPPORTS`."""
+view is used. Objects not listed use :data:`DEFAULT_SUPPORTS`. Where the capture has poses, a
+plane fitted to the view's points (a table top, the floor) comes after these."""
 
 
 def object_classes(name: str) -> tuple[str, ...]:

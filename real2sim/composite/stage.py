@@ -10,9 +10,14 @@ from pathlib import Path
 from typing import Any
 
 from real2sim import documents
-from real2sim.composite.compose import make_composites
+from real2sim.composite.compose import Skips, make_composites
 from real2sim.composite.config import CompositeConfig, Progress, check_config, config_params
-from real2sim.composite.cutouts import Cutout, find_cutouts, missing_cutout
+from real2sim.composite.cutouts import (
+    Cutout,
+    best_refused_confidence,
+    find_cutouts,
+    missing_cutout,
+)
 from real2sim.composite.dataset import (
     COCO_NAME,
     DATA_YAML,
@@ -22,12 +27,15 @@ from real2sim.composite.dataset import (
     remove_stale,
     write_dataset,
 )
+from real2sim.composite.layers import Setting
+from real2sim.composite.nodes import target_nodes
 from real2sim.composite.objects import (
     DEFAULT_OBJECT_SIZE,
     OBJECT_SIZES,
     object_classes,
     supports_for,
 )
+from real2sim.composite.planes import load_level_scene
 from real2sim.composite.views import View, collect_views
 from real2sim.errors import InputError
 from real2sim.pipeline import Inputs, Output
@@ -68,6 +76,8 @@ def run(
     poses: Mapping[str, Any] | None = None,
     inputs: Sequence[Mapping[str, Any]] | None = None,
     progress: Progress | None = None,
+    model_dir: Path | None = None,
+    dom: Mapping[str, Any] | None = None,
 ) -> CompositeResult:
     """Paste ``config.object`` into the views of ``graph_document``'s nodes.
 
@@ -75,7 +85,9 @@ def run(
     ``images_dir`` holds the working copies its ``working_copy`` paths name (a workspace's
     ``images/``); ``photos_dir`` holds the original photos its ``path`` values name (needed for
     ``resolution="original"``); ``assets_dir`` holds ``<object>/*.png`` pictures of objects
-    (a workspace's ``objects/``); ``poses``, a real2sim/poses document, gives focal lengths.
+    (a workspace's ``objects/``); ``poses``, a real2sim/poses document, gives focal lengths,
+    and with ``model_dir`` (its COLMAP model) the points each view sees, for support planes and
+    sizes from depth. ``dom``, a DOM of this graph, says which nodes the object can be at.
     ``inputs`` describe the graph and detections documents (path, sha256, kind) for the new
     documents' ``inputs``; by default their content hashes. ``progress(done, total)`` is called
     after each composite.
@@ -100,24 +112,32 @@ def run(
             f"the real size of {name!r} is not known; {DEFAULT_OBJECT_SIZE} m was assumed. "
             "Give its longest side in metres (size) for a better scale."
         )
+    nodes, nodes_from = target_nodes(config, name, graph_document["graph"], dom)
     all_views = collect_views(graph_document["graph"], detections, None, [])
-    views = collect_views(
-        graph_document["graph"], detections, config.nodes, [] if untagged else warnings
-    )
-    _require_a_photo(views, config.nodes)
+    views = collect_views(graph_document["graph"], detections, nodes, [] if untagged else warnings)
+    _require_a_photo(views, nodes)
     cutouts = find_cutouts(
         config, name, classes, all_views, images_dir, photos, assets_dir, warnings
     )
     if not cutouts:
-        raise missing_cutout(name, classes, assets_dir)
-    made = make_composites(
-        config, name, views, cutouts, images_dir, photos, poses, output_dir, progress, warnings
+        low = best_refused_confidence(classes, all_views, config.min_source_conf)
+        threshold = float(config.min_source_conf)
+        raise missing_cutout(name, classes, assets_dir, None if low is None else (low, threshold))
+    scene = load_level_scene(poses, model_dir, detections)
+    setting = Setting(
+        config=config,
+        name=name,
+        preferences=tuple(supports_for(name, config.supports)),
+        poses=poses,
+        scene=scene,
+        # An untagged graph knows no support at all (the caller says so): the lower part.
+        anywhere=bool(config.anywhere) or (untagged and scene is None),
+    )
+    made, skips = make_composites(
+        setting, views, cutouts, images_dir, photos, output_dir, progress, warnings
     )
     if not made.records:
-        raise InputError(
-            f"no composite of {name!r} could be made: no view has a free place for it (see "
-            "the warnings). Try other --nodes, or a smaller object (size)."
-        )
+        raise _none_made(name, skips, setting)
     write_dataset(output_dir, name, made)
 
     params = config_params(config)
@@ -130,6 +150,11 @@ def run(
         inputs=all_inputs,
         producer_info=producer_info,
         **_record_fields(config, name, classes, cutouts, made),
+        nodes={"chosen": sorted(views), **nodes_from},
+        views=skips.summary(),
+        skipped=skips.record(),
+        scale=scene.record() if scene is not None else None,
+        warnings=list(warnings),
     )
     record_path = _write_record(record_document, output_dir, made)
 
@@ -181,6 +206,20 @@ def _require_a_photo(views: Mapping[str, list[View]], nodes: Sequence[str] | Non
             f"no node has a photo to paste into{among}. Run 'real2sim ingest' and "
             "'real2sim tag' first."
         )
+
+
+def _none_made(name: str, skips: Skips, setting: Setting) -> InputError:
+    """The error for a run that made no composite: how many views were tried, why each was
+    skipped, and what to do."""
+    summary = skips.summary()
+    hint = "" if setting.anywhere else " give --anywhere to use the lower part of the image,"
+    return InputError(
+        f"no composite of {name!r} could be made: of {summary['tried']} view(s) tried, "
+        f"{summary['no_support']} show nothing it can rest on, {summary['no_room']} have no "
+        f"free place on their support and {summary['upscale']} would enlarge its picture too "
+        f"much. Photograph a table or the floor it can stand on (or run 'real2sim build "
+        f"--poses' for fitted planes),{hint} or name other --nodes."
+    )
 
 
 def _default_inputs(
@@ -307,9 +346,11 @@ class CompositeStage:
     """Paste ``config.object`` into the graph's views (pipeline.Stage).
 
     Inputs: "graph"; "detections" (supports, obstacles, capture cutouts) and "poses" (focal
-    lengths) when the graph has them; "assets" (the object's picture folder) or "cutout" (a
-    file) when given; "photos" (unkeyed: originals for ``resolution="original"``). Writes the
-    images, labels and ``composites.json`` in the run's own folder,
+    lengths; with the workspace's COLMAP model, fitted planes) when the graph has them; "dom"
+    (the nodes the object can be at) when there is one of the graph; "assets" (the object's
+    picture folder) or "cutout" (a file) when given; "photos" (unkeyed: originals for
+    ``resolution="original"``). Writes the images, labels and ``composites.json`` in the run's
+    own folder,
     ``composites/<object>/<key>/`` (:meth:`run_folder`), so a run with other options never
     overwrites what an older revision records; returns the revision.
     """
@@ -333,8 +374,10 @@ class CompositeStage:
         poses = inputs.get("poses")
         assets = inputs.get("assets")
         photos = inputs.get("photos")
-        given = [inputs["graph"].entry(), *([detections.entry()] if detections else [])]
+        dom = inputs.get("dom")
+        given = [inputs[role].entry() for role in ("graph", "detections", "dom") if role in inputs]
         workspace = out_dir.parents[2]  # out_dir is <workspace>/composites/<object>/<key>
+        poses_document = poses.read() if poses is not None else None
         result = run(
             config,
             inputs["graph"].read(),
@@ -343,17 +386,30 @@ class CompositeStage:
             output_dir=out_dir,
             assets_dir=assets.path if assets is not None else None,
             photos_dir=photos.path if photos is not None else None,
-            poses=poses.read() if poses is not None else None,
+            poses=poses_document,
             inputs=given,
             progress=progress,
+            model_dir=_model_dir(workspace, poses_document),
+            dom=dom.read() if dom is not None else None,
         )
         return Output(
             {"scene-graph": result.graph_document},
             written={KIND: out_dir / RECORD_NAME},
-            figures={"composites": len(result.composites.get("composites", []))},
+            figures={
+                "composites": len(result.composites.get("composites", [])),
+                "skipped_views": len(result.composites.get("skipped", [])),
+            },
             warnings=list(result.warnings),
             detail=f"labels in {out_dir.relative_to(workspace).as_posix()}",
         )
+
+
+def _model_dir(workspace: Path, poses: Mapping[str, Any] | None) -> Path | None:
+    """The COLMAP model a workspace's poses document was made from (``colmap/<model path>``)."""
+    model = (poses or {}).get("model") or {}
+    if not isinstance(model.get("path"), str):
+        return None
+    return workspace / "colmap" / model["path"]
 
 
 COMPOSITE = CompositeStage()

@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
 from real2sim.composite.config import CompositeConfig
+from real2sim.composite.look import Look
+from real2sim.composite.planes import Plane
 from real2sim.errors import InputError
 from real2sim.imaging import read_upright
 from real2sim.photos import image_entries
@@ -35,6 +37,12 @@ class View:
     """"original" or "working": which picture ``pixels`` came from."""
     read_file: str = ""
     """The file ``pixels`` were read from."""
+    look: Look | None = None
+    """The blur and noise of ``pixels`` (estimated once, when first pasted into)."""
+    plane: Plane | None = None
+    """The support plane fitted to the points the view sees (with poses)."""
+    plane_fitted: bool = False
+    """Whether ``plane`` was looked for already (it may be None: no plane found)."""
 
 
 def _chosen_nodes(node_ids: list[str], wanted: Sequence[str] | None) -> set[str]:

@@ -11,12 +11,14 @@ from typing import TYPE_CHECKING, Any
 from real2sim import documents
 from real2sim.errors import DocumentError, InputError
 from real2sim.imaging import ascii_text, captioned, missing_tile, tile_grid, write_image
+from real2sim.show.views import fitted
 
 if TYPE_CHECKING:
     import numpy as np
 
 _TILE_WIDTH = 360
 _CAPTION_HEIGHT = 24
+_CAPTION_SCALE = 0.42
 _BOX_COLOUR = (0, 200, 255)  # BGR orange, visible on most photos
 
 
@@ -39,10 +41,14 @@ def draw_contact_sheet(
     if not records:
         raise InputError("the composites document lists no composites; nothing to draw.")
     tiles = [_tile(folder, record) for record in records]
+    skipped = len(document.get("skipped") or [])
     header = (
         f"{document.get('object')}: {len(records)} composites, "
-        f"{len({r['node'] for r in records})} nodes, blend {records[0].get('blend')}"
+        f"{len({r['node'] for r in records})} nodes, {skipped} views skipped, "
+        f"blend {records[0].get('blend')}"
     )
+    width = min(columns, len(tiles)) * (_TILE_WIDTH + 8) - 8
+    header = fitted(header, width, 0.6)
     return write_image(Path(output), tile_grid(tiles, header, _TILE_WIDTH, columns))
 
 
@@ -86,5 +92,8 @@ def _tile(folder: Path, record: Mapping[str, Any]) -> np.ndarray:
         cv2.rectangle(tile, (x1 - 1, y1 - 1), (x2, y2), _BOX_COLOUR, 1, cv2.LINE_AA)
     support = (record.get("placement") or {}).get("support")
     where = support["class"] if support else "lower part"
-    text = f"{record['node']}: {record['id']} on {where} ({record['source']['kind']})"
-    return captioned(tile, ascii_text(text)[:52], _CAPTION_HEIGHT, (5, 16), 0.42)
+    score = record.get("plausibility")
+    scored = f", p {score:.2f}" if isinstance(score, (int, float)) else ""
+    text = f"{record['id']} on {where} ({record['source']['kind']}{scored})"
+    fitted_text = fitted(text, _TILE_WIDTH - 10, _CAPTION_SCALE)
+    return captioned(tile, fitted_text, _CAPTION_HEIGHT, (5, 16), _CAPTION_SCALE)

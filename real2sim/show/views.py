@@ -1,4 +1,5 @@
-"""Drawings of detections: boxes on a photo, a run's previews, a node's contact sheet."""
+"""Drawings of detections: boxes on a photo, a run's previews, a node's contact sheet of its
+real and synthetic views, and captions cut to fit."""
 
 from __future__ import annotations
 
@@ -90,6 +91,25 @@ _TILE_WIDTH = 480
 _COLUMNS = 3
 _GAP = 8
 _CAPTION_HEIGHT = 28
+_SYNTHETIC_COLOUR = (255, 0, 255)  # BGR magenta: no detector class is drawn in it
+_HEADER_SCALE = 0.6
+
+
+def fitted(text: str, width: int, scale: float) -> str:
+    """``text`` (as ASCII) cut, with "...", to what OpenCV's plain font at ``scale`` draws in
+    ``width`` pixels."""
+    import cv2
+
+    text = ascii_text(text)
+
+    def fits(candidate: str) -> bool:
+        return cv2.getTextSize(candidate, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] <= width
+
+    if fits(text):
+        return text
+    while text and not fits(text + "..."):
+        text = text[:-1]
+    return text + "..."
 
 
 def _view_tile(record: Mapping[str, Any], images_dir: Path) -> np.ndarray:
@@ -107,17 +127,57 @@ def _view_tile(record: Mapping[str, Any], images_dir: Path) -> np.ndarray:
         tile = draw_detections(resized, record["detections"], scale)
     count = len(record["detections"])
     text = f"{Path(record['path']).name}: {count} detection{'s' if count != 1 else ''}"
-    return captioned(tile, text[:64], _CAPTION_HEIGHT, (6, 19), 0.5)
+    return captioned(tile, fitted(text, _TILE_WIDTH - 12, 0.5), _CAPTION_HEIGHT, (6, 19), 0.5)
+
+
+def _synthetic_tile(entry: Mapping[str, Any], images_dir: Path) -> np.ndarray:
+    """A composite of the node: its picture with the pasted object's box in magenta and a
+    SYNTHETIC mark, over a caption naming the object and the photo it was made from."""
+    import cv2
+
+    pixels = cv2.imread(str(images_dir / str(entry.get("working_copy"))), cv2.IMREAD_COLOR)
+    width, height = int(entry.get("width") or 640), int(entry.get("height") or 480)
+    tile_height = max(1, round(_TILE_WIDTH * height / width))
+    if pixels is None:
+        tile = missing_tile(_TILE_WIDTH, tile_height, f"missing: {entry.get('path')}"[:60])
+    else:
+        scale = _TILE_WIDTH / pixels.shape[1]
+        tile = cv2.resize(pixels, (_TILE_WIDTH, tile_height), interpolation=cv2.INTER_AREA)
+        box = entry.get("box")
+        if isinstance(box, list) and len(box) == 4:
+            x1, y1, x2, y2 = (round(float(v) * scale) for v in box)
+            cv2.rectangle(tile, (x1 - 1, y1 - 1), (x2, y2), _SYNTHETIC_COLOUR, 2, cv2.LINE_AA)
+    cv2.rectangle(tile, (0, 0), (104, 22), _SYNTHETIC_COLOUR, -1)
+    put_caption(tile, "SYNTHETIC", (6, 16), 0.5, (255, 255, 255))
+    source = Path(str(entry.get("source_view") or "")).name
+    text = f"synthetic {entry.get('object')}: pasted into {source}"
+    return captioned(tile, fitted(text, _TILE_WIDTH - 12, 0.5), _CAPTION_HEIGHT, (6, 19), 0.5)
+
+
+def _synthetic_entries(graph: Mapping[str, Any] | None, node: str) -> list[Mapping[str, Any]]:
+    """The node's synthetic views (composites) in a scene graph's data."""
+    if graph is None:
+        return []
+    for entry in graph.get("nodes") or ():
+        if str(entry.get("id")) == node:
+            images = entry.get("images") or []
+            return [i for i in images if isinstance(i, Mapping) and i.get("synthetic")]
+    return []
 
 
 def draw_node_views(
-    detections: Mapping[str, Any], images_dir: Path, node: str, output: Path
+    detections: Mapping[str, Any],
+    images_dir: Path,
+    node: str,
+    output: Path,
+    graph: Mapping[str, Any] | None = None,
 ) -> Path:
     """A contact sheet of ``node``'s views with their detections, written to ``output`` (PNG).
 
     One tile per image (the working copy with its boxes and a caption), three to a row, under
-    a header naming the node and the objects seen there. Raises InputError for a node that has
-    no images in ``detections``.
+    a header naming the node and how many detections of each class its real views hold. With
+    ``graph`` (a scene graph's data), the node's composites follow, each marked SYNTHETIC with
+    the pasted object's box. Raises InputError for a node that has no images in ``detections``.
     """
     # Here, not at the top: real2sim.tag imports this module to re-export its drawings.
     from real2sim.tag.nodes import node_object_stats
@@ -130,11 +190,14 @@ def draw_node_views(
             f"images: {', '.join(nodes) or 'none'})."
         )
     tiles = [_view_tile(record, images_dir) for record in records]
+    synthetic = _synthetic_entries(graph, node)
+    tiles += [_synthetic_tile(entry, images_dir) for entry in synthetic]
     stats = node_object_stats(record["detections"] for record in records)
-    seen = ", ".join(f"{name} x{entry['views']}" for name, entry in stats.items()) or "nothing"
-    header = f"node {node}: {len(records)} views; seen: {seen}"
-    # The header is cut to what fits the sheet's width (about 9 pixels a character).
+    seen = ", ".join(f"{name} x{entry['detections']}" for name, entry in stats.items())
+    pasted = f", {len(synthetic)} synthetic" if synthetic else ""
+    header = f"node {node}: {len(records)} views{pasted}; detections: {seen or 'none'}"
     columns = min(_COLUMNS, len(tiles))
     sheet_width = columns * _TILE_WIDTH + (columns + 1) * _GAP
-    sheet = tile_grid(tiles, header[: sheet_width // 9], _TILE_WIDTH, columns, _GAP)
+    header = fitted(header, sheet_width - 2 * _GAP, _HEADER_SCALE)
+    sheet = tile_grid(tiles, header, _TILE_WIDTH, columns, _GAP)
     return write_image(Path(output), sheet)
