@@ -116,3 +116,23 @@ def test_room_words_and_choices_for_missing_nodes() -> None:
     warnings = apply_choices(graph, {"a": "Office", "gone": "Kitchen"})
     assert graph["nodes"][0] == {"id": "a", "room": "Office", "room_source": "confirmed"}
     assert len(warnings) == 1 and "gone" in warnings[0]
+
+
+def test_a_capture_without_any_room_still_gets_a_dom(
+    tmp_path: Path, yolo_model: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Folder names that name no room, photos of noise (nothing room-like for YOLO to see).
+    from helpers_build import make_jpeg
+
+    photos = tmp_path / "square"
+    for index in range(6):
+        make_jpeg(photos / f"spot_{index % 3}" / f"img_{index}.jpg", seed=index)
+    monkeypatch.chdir(tmp_path)
+    result = invoke("build", photos, "--model", yolo_model, "-T", "5", "-E", "2", "--json")
+    assert_ok(result)
+    assert "so they may go to any of the 3 nodes" in " ".join(result.stderr.split())
+    dom = _newest_dom(photos)
+    assert dom["params"]["room_fallback"]["nodes"] == "any"
+    assert len(dom["objects"]) == 21
+    refused = invoke("domify", "--require-rooms", "-T", "5", "-E", "2")
+    assert refused.exit_code == 1 and "no object can be placed" in refused.stderr
