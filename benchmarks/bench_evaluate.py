@@ -5,7 +5,9 @@
 2. Against the paper's brute force (full enumeration) on the small scan 8194nk5LbLH for
    T = 4.. (values must agree; the ratio grows as (degree + 1)^(T-1)).
 3. The paper's Table of navigation results for random, oracle, tap, ppo and tap-ppo, ours beside
-   the paper's, with training steps and times, and the paper's four inferences checked.
+   the paper's, with training steps and times, and the paper's four inferences checked; the
+   same table with TA read as node sets, the learned agents' SR per scan, and the Random and
+   Oracle SR against the bounded searches the paper could have run (``--denominators``).
 4. Limits and stored policies: the time to refuse ``--episodes 5000000`` (checked before the
    static DOM is derived), and a policy saved as tensors and rebuilt from its document (time
    to save and load; the rebuilt model's moves against the trained one's).
@@ -13,6 +15,8 @@
     python benchmarks/bench_evaluate.py --quick          # CI size: minutes
     python benchmarks/bench_evaluate.py                  # the paper's protocol: hours
     python benchmarks/bench_evaluate.py --train-steps 50000 --out results/
+    python benchmarks/bench_evaluate.py --skip-optimum --skip-limits --protocol free \
+        --agents ppo-dist,tap-ppo --scans 8194nk5LbLH,Z6MFQCViBuw,X7HyMhZNoso   # the former
 
 With ``--out`` every scan's results are saved as it finishes and reused by the next run with
 the same parameters, so an interrupted full run resumes where it stopped. Scans run from the
@@ -30,24 +34,13 @@ import time
 from pathlib import Path
 
 from real2sim import domify, mp3d
-from real2sim.evaluate import optimum, protocol, report
+from real2sim.evaluate import aggregate, bounded, optimum, protocol, report
+from real2sim.evaluate.paper import PAPER_SCANS, paper_table
 from real2sim.evaluate.task import DomView
 
 SCENARIOS = ("static", "random", "semi-routine", "routine")
 SMALL_SCAN = "8194nk5LbLH"
-# The paper's ten scans (supplement table), in the order the table runs them: cheapest first.
-PAPER_SCANS = (
-    "Z6MFQCViBuw",
-    "QUCTc6BB5sX",
-    "X7HyMhZNoso",
-    "oLBMNvg9in8",
-    "2azQ1b91cZZ",
-    "TbHJrupSAjP",
-    "8194nk5LbLH",
-    "zsNo4HB9uLZ",
-    "EU6Fwq7SyZv",
-    "x8F5xyUWy9e",
-)
+DENOMINATORS = ("walks:100", "walks:1000", "horizon:4", "horizon:8")
 
 
 def optimum_times(scans: dict[str, dict], starts: int, episodes: int) -> None:
@@ -141,7 +134,12 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
         "starts": args.starts,
         "episodes": args.episodes,
         "seed": 0,
+        "protocol": args.protocol,
     }
+    if args.protocol == "auto":
+        params["protocol"] = "paper"  # the paper's scans are Matterport3D scans
+    if args.static_seed:
+        params["static_seed"] = args.static_seed
     if args.sample_policies:
         params["sample_policies"] = True
     for name in names:
@@ -161,16 +159,7 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
             for scenario in SCENARIOS
         }
         scan_began = time.perf_counter()
-        result = protocol.evaluate(
-            doms,
-            args.agents.split(","),
-            starts=args.starts,
-            episodes=args.episodes,
-            seed=0,
-            train_steps=args.train_steps,
-            policy_dir=args.policies,
-            sample_policies=args.sample_policies,
-        )
+        result = protocol.evaluate(doms, args.agents.split(","), **_options(args))
         timing = result["timing"]
         trained = [t for t in result["training"] if not t["reused"]]
         print(
@@ -205,7 +194,136 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
     print()
     print("The paper's inferences on our runs:")
     print(report.inferences_markdown(report.paper_inferences(merged)))
+    print("The same table with TA read as node sets (ta_set):")
+    by_set = {**merged, "table": aggregate.navigation_table(
+        merged["records"], merged["params"]["agents"], merged["params"]["scenarios"], "ta_set"
+    )}  # fmt: skip
+    print(report.markdown_table(by_set, compare_paper=True))
+    ta_readings(merged)
+    per_scan_sr(merged)
     return merged
+
+
+def _options(args: argparse.Namespace) -> dict:
+    return {
+        "starts": args.starts,
+        "episodes": args.episodes,
+        "seed": 0,
+        "train_steps": args.train_steps,
+        "policy_dir": args.policies,
+        "sample_policies": args.sample_policies,
+        "protocol": args.protocol,
+        "static_seed": args.static_seed,
+    }
+
+
+def ta_readings(merged: dict) -> None:
+    """Which TA reading brings the Random (and Oracle) rows nearer the paper's printed TA."""
+    paper = paper_table()
+    print("== TA readings against the paper's (Static, then DOM per scenario, mean |difference|)")
+    for agent, policy in (("random", "Random"), ("oracle", "Oracle")):
+        if agent not in merged["params"]["agents"]:
+            continue
+        for field in ("ta_time", "ta_set"):
+            scenarios = merged["params"]["scenarios"]
+            table = aggregate.navigation_table(merged["records"], [agent], scenarios, field)
+            ours, theirs = [], []
+            for row in table:
+                if row["metric"] != "TA" or row["scenario"] == "average":
+                    continue
+                printed = paper[(policy, "TA", row["scenario"])]
+                ours += [row["static"], row["dom"]]
+                theirs += [float(printed[0]), float(printed[1])]
+            gap = statistics.mean(abs(a - b) for a, b in zip(ours, theirs, strict=True))
+            shown = " ".join(f"{value:.1f}" for value in ours)
+            print(f"{agent:<7} {field:<8} {shown}   mean |ours - paper| {gap:.1f}")
+
+
+def per_scan_sr(merged: dict) -> None:
+    """The learned agents' static and DOM SR per scan (before/after comparisons)."""
+    learned = [a for a in merged["params"]["agents"] if "ppo" in a]
+    if not learned:
+        return
+    print("== learned agents' SR per scan: static, DOM mean of the scenarios run")
+    for index, graph in enumerate(merged["graphs"]):
+        for agent in learned:
+            rows = [r for r in merged["records"] if r["graph"] == index and r["agent"] == agent]
+            static = [r["sr"] for r in rows if r["scenario"] == "static"]
+            dynamic = {}
+            for scenario in ("random", "semi-routine", "routine"):
+                values = [r["sr"] for r in rows if r["scenario"] == scenario]
+                if values:
+                    dynamic[scenario] = 100 * statistics.mean(values)
+            dom = statistics.mean(dynamic.values()) if dynamic else float("nan")
+            detail = " / ".join(f"{v:.1f}" for v in dynamic.values())
+            name = str(graph.get("name", index))
+            static_sr = 100 * statistics.mean(static)
+            print(f"{name:<12} {agent:<9} static {static_sr:5.1f}  DOM {dom:5.1f} ({detail})")
+
+
+def denominators(scans: dict[str, dict], merged: dict, args: argparse.Namespace) -> None:
+    """SR of the untrained agents against bounded searches instead of the exact optimum."""
+    params = merged["params"]
+    agents = [a for a in ("random", "oracle") if a in params["agents"]]
+    if not agents:
+        return
+    print(f"== SR denominators: {', '.join(DENOMINATORS)} against the exact optimum")
+    bounds: dict[str, dict[tuple, int]] = {spec: {} for spec in DENOMINATORS}
+    config = protocol.EvaluationConfig(
+        agents=("random",),
+        starts=params["starts"],
+        episodes=params["episodes"],
+        protocol=params["protocol"],
+        static_seed=params.get("static_seed"),
+    )
+    began = time.perf_counter()
+    for index, graph in enumerate(merged["graphs"]):
+        doms = {
+            s: domify.run(
+                domify.DomifyConfig(scenario=s, steps=30, episodes=args.episodes, seed=0),
+                scans[graph["name"]],
+            ).document
+            for s in SCENARIOS
+        }
+        _, (prepared,), _ = protocol.prepare(config, [doms], [])
+        for scenario, document in prepared.items():
+            view = DomView(document)
+            for e in range(params["episodes"]):
+                episode = view.episode(e)
+                for start in graph["starts"]:
+                    for spec in DENOMINATORS:
+                        key = (index, scenario, start, episode.number)
+                        bounds[spec][key] = bounded.best_found(
+                            episode, start, spec, params["no_stay"]
+                        )
+    print(f"({time.perf_counter() - began:.0f} s)")
+    paper = paper_table()
+    for agent in agents:
+        policy = {"random": "Random", "oracle": "Oracle"}[agent]
+        printed = [
+            float(paper[(policy, "SR", s)][i])
+            for s in ("random", "semi-routine", "routine")
+            for i in (0, 1)
+        ]
+        for spec in ("exact", *DENOMINATORS):
+            cells = []
+            for scenario in ("random", "semi-routine", "routine"):
+                for which in ("static", scenario):
+                    rows = [
+                        r
+                        for r in merged["records"]
+                        if r["agent"] == agent and r["scenario"] == which
+                    ]
+                    if spec == "exact":
+                        cells.append(100 * statistics.mean(r["sr"] for r in rows))
+                    else:
+                        cells.append(bounded.sr_against(rows, bounds[spec]) or 0.0)
+            gap = statistics.mean(abs(a - b) for a, b in zip(cells, printed, strict=True))
+            doms = f"{cells[1]:5.1f} / {cells[3]:5.1f} / {cells[5]:5.1f}"
+            print(
+                f"{agent:<7} {spec:<12} static {cells[0]:5.1f}  DOM {doms}"
+                f"   mean |ours - paper| {gap:.1f}"
+            )
 
 
 def limits_and_policies(document: dict, train_steps: int) -> None:
@@ -278,6 +396,11 @@ def main() -> None:
         "--sample-policies", action="store_true", help="PPO agents sample their moves (seeded)"
     )
     parser.add_argument("--out", type=Path, default=None, help="write results JSON and report")
+    parser.add_argument("--protocol", default="auto", help="auto (paper on these scans) or free")
+    parser.add_argument("--static-seed", default=None, help="fixed or per-episode")
+    parser.add_argument(
+        "--denominators", action="store_true", help="SR against bounded searches (random, oracle)"
+    )
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument("--skip-table", action="store_true")
     parser.add_argument("--skip-limits", action="store_true")
@@ -307,6 +430,8 @@ def main() -> None:
         print()
     if not args.skip_table:
         merged = navigation_table(scans, table_scans, args)
+        if args.denominators:
+            denominators(scans, merged, args)
         if args.out is not None:
             args.out.mkdir(parents=True, exist_ok=True)
             from real2sim import documents

@@ -46,8 +46,10 @@ def evaluate(
             "--agents",
             "-a",
             help="Comma-separated: random, oracle (greedy, knows every position), tap "
-            "(transit-aware heuristic), ppo (MaskablePPO, distance reward), tap-ppo "
-            "(interception + finding rewards); your own as module:Class or file.py:Class.",
+            "(transit-aware heuristic), ppo (MaskablePPO, the paper's RL: distance + finding "
+            "rewards, sees its node and t), tap-ppo (TAP-RL: interception + finding rewards, "
+            "also sees the objects), ppo-dist (the former ppo: distance reward alone); your own "
+            "as module:Class or file.py:Class.",
         ),
     ] = "random,oracle,tap,ppo,tap-ppo",
     starts: Annotated[int, typer.Option("--starts", "-r", help="|r|: start nodes per graph.")] = 10,
@@ -64,9 +66,59 @@ def evaluate(
             show_default=False,
         ),
     ] = None,
+    protocol: Annotated[
+        str,
+        typer.Option(
+            "--protocol",
+            help="paper: no staying, one object set in every scenario, fixed static placements, "
+            "learned agents trained on other episodes; free: the DOMs as given; auto: paper for "
+            "Matterport3D scans, free otherwise.",
+        ),
+    ] = "auto",
     no_stay: Annotated[
-        bool, typer.Option("--no-stay", help="Every move goes to a neighbour (no staying).")
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--no-stay/--stay",
+            help="Forbid or allow staying at a node \\[default: as the protocol says: paper "
+            "forbids it].",
+            show_default=False,
+        ),
+    ] = None,
+    static_seed: Annotated[
+        str | None,
+        typer.Option(
+            "--static-seed",
+            help="Static placements: fixed (episode 1's for every episode) or per-episode (seed "
+            "S+e) \\[default: paper fixed, free per-episode].",
+            show_default=False,
+        ),
+    ] = None,
+    train_episodes: Annotated[
+        int | None,
+        typer.Option(
+            "--train-episodes",
+            help="Episodes learned agents train on, made with seeds after the tested ones (0: "
+            "train on the tested episodes) \\[default: paper E, free 0].",
+            show_default=False,
+        ),
+    ] = None,
+    ta: Annotated[
+        str,
+        typer.Option(
+            "--ta",
+            help="The TA the table shows: time (share of timesteps where an optimal trajectory "
+            "is where the agent is) or set (share of an optimal trajectory's nodes the agent "
+            "visited); the results hold both.",
+        ),
+    ] = "time",
+    paper_rows: Annotated[
+        bool | None,
+        typer.Option(
+            "--paper-rows/--no-paper-rows",
+            help="Print the paper's rows under ours \\[default: only on the paper's ten scans].",
+            show_default=False,
+        ),
+    ] = None,
     train_steps: Annotated[
         int, typer.Option("--train-steps", help="MaskablePPO steps per learned agent and DOM.")
     ] = 50_000,
@@ -126,7 +178,11 @@ def evaluate(
         episodes=episodes,
         seed=seed,
         scenarios=comma_list(scenarios),
+        protocol=protocol.strip().lower(),
         no_stay=no_stay,
+        static_seed=static_seed.strip().lower() if static_seed else None,
+        train_episodes=train_episodes,
+        ta=ta.strip().lower(),
         train_steps=train_steps,
         policy_dir=policies,
         keep_trajectories=trajectories,
@@ -137,10 +193,16 @@ def evaluate(
     sources = evaluation.load(doms or [], workspace)
     with ImageProgress("agent episodes") as bar:
         outcome = evaluation.run(
-            config, sources, output, progress=bar, log=detail, training_progress=bar.stage
+            config,
+            sources,
+            output,
+            progress=bar,
+            log=detail,
+            training_progress=bar.stage,
+            paper_rows=paper_rows,
         )
     print_warnings([*outcome.warnings, *outcome.results["warnings"]])
-    navigation_table(outcome.results)
+    navigation_table(outcome.results, paper_rows)
     if outcome.status == "unchanged":
         from rich.markup import escape
 

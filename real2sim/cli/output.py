@@ -152,9 +152,14 @@ def print_dom_json(
 # --------------------------------------------------------------------------- evaluate
 
 
-def navigation_table(results: Mapping[str, Any]) -> None:
-    """The paper's Table of navigation results: SR and TA, Static vs DOM, and their RCS."""
+def navigation_table(results: Mapping[str, Any], paper_rows: bool | None = None) -> None:
+    """The paper's Table of navigation results: SR and TA, Static vs DOM, and their RCS, with
+    the definitions and the rules under it, and the paper's rows on the paper's scans."""
+    from rich.markup import escape
     from rich.table import Table
+
+    from real2sim.evaluate import report
+    from real2sim.evaluate.paper import PAPER_POLICY_OF, paper_table
 
     if verbosity.level < 0:
         return
@@ -164,51 +169,74 @@ def navigation_table(results: Mapping[str, Any]) -> None:
     if len(columns) > 1:  # with one scenario the average repeats it
         columns.append("average")
     params = results["params"]
-    table = Table(
-        title="Navigation results (%)",
-        caption=f"{len(results['graphs'])} graph(s), "
-        f"{'/'.join(sorted({str(len(g['starts'])) for g in results['graphs']}))} starts x "
-        f"{params['episodes']} episodes per scenario. RCS = (DOM - Static) / max(DOM, Static) "
-        "x 100: 0 means the agent copes with moving objects as well as with static ones.",
-    )
+    lines = [report.caption(results), *report.definitions_lines(results)]
+    table = Table(title="Navigation results (%)", caption=escape("\n".join(lines)))
     table.add_column("agent", no_wrap=True)
     table.add_column("scenario", no_wrap=True)
     for metric in ("SR", "TA"):
         for part in ("Static", "DOM", "RCS"):
             table.add_column(f"{metric}\n{part}", justify="right", no_wrap=True)
+    paper = paper_table() if report.shows_paper_rows(results, paper_rows) else {}
+    over: list[str] = next(
+        (list(r.get("over", [])) for r in results["table"] if r["scenario"] == "average"), []
+    )
     for agent in params["agents"]:
+        policy = PAPER_POLICY_OF.get(agent) if paper else None
         for scenario in columns:
-            row = [agent, scenario]
-            for metric in ("SR", "TA"):
-                cell = cells.get((agent, metric, scenario))
-                if cell is None or cell["static"] is None or cell["dom"] is None:
-                    row += ["-", "-", "-"]
-                    continue
-                colour = "green" if abs(cell["rcs"]) < 10 else "yellow"
-                row += [
-                    f"{cell['static']:.1f}",
-                    f"{cell['dom']:.1f}",
-                    f"[{colour}]{cell['rcs']:+.1f}[/]",
+            label = average_label(over) if scenario == "average" else scenario
+            table.add_row(agent, label, *_navigation_cells(cells, agent, scenario))
+            if policy is not None:
+                printed = [
+                    str(value) if i < 2 else f"{value:+}"
+                    for metric in ("SR", "TA")
+                    for i, value in enumerate(paper[(policy, metric, scenario)])
                 ]
-            table.add_row(*row, end_section=scenario == columns[-1])
+                table.add_row(f"[dim]paper {policy}[/]", "", *(f"[dim]{v}[/]" for v in printed))
+        table.rows[-1].end_section = True
     console.print(table)
+
+
+def average_label(over: Sequence[str]) -> str:
+    from real2sim.evaluate.aggregate import average_label as label
+
+    return label(over)
+
+
+def _navigation_cells(
+    cells: Mapping[tuple[str, str, str], Mapping[str, Any]], agent: str, scenario: str
+) -> list[str]:
+    row: list[str] = []
+    for metric in ("SR", "TA"):
+        cell = cells.get((agent, metric, scenario))
+        if cell is None or cell["static"] is None or cell["dom"] is None:
+            row += ["-", "-", "-"]
+            continue
+        colour = "green" if abs(cell["rcs"]) < 10 else "yellow"
+        row += [f"{cell['static']:.1f}", f"{cell['dom']:.1f}", f"[{colour}]{cell['rcs']:+.1f}[/]"]
+    return row
 
 
 def evaluation_summary(outcome: EvaluationRun) -> None:
     """The lines under the table: policies trained or reused, the optimum's cost, files."""
     training = outcome.results["training"]
     if training:
-        trained = [entry for entry in training if not entry["reused"]]
+        origins = [e.get("origin") or ("stored" if e["reused"] else "trained") for e in training]
+        trained = [e for e, origin in zip(training, origins, strict=True) if origin == "trained"]
+        stored = origins.count("stored")
+        shared = len(training) - len(trained) - stored
         info(
-            f"policies: {len(trained)} trained ({sum(e['seconds'] for e in trained):.0f} s, "
-            f"{sum(e['steps'] for e in trained)} steps), {len(training) - len(trained)} reused, "
-            f"in {shown_path(outcome.policy_dir) if outcome.policy_dir else '-'}"
+            f"policies: {len(trained)} trained now ({sum(e['seconds'] for e in trained):.0f} s, "
+            f"{sum(e['steps'] for e in trained):,} steps), {stored} loaded from earlier runs"
+            + (f", {shared} shared by DOMs of the same content" if shared else "")
+            + f", in {shown_path(outcome.policy_dir) if outcome.policy_dir else '-'}"
         )
     timing = outcome.results["timing"]
     info(
         f"optimum: {timing['optimum_solves']} exact solves, "
-        f"{timing['optimum_ms_per_solve'] or 0:.1f} ms each; exact TA: "
-        f"{timing['alignment_solves']} solves, {timing['alignment_ms_per_solve'] or 0:.1f} ms each"
+        f"{timing['optimum_ms_per_solve'] or 0:.1f} ms each; exact TA by timestep: "
+        f"{timing['alignment_solves']} solves, {timing['alignment_ms_per_solve'] or 0:.1f} ms "
+        f"each; by node set: {timing.get('set_alignment_solves', 0)} solves, "
+        f"{timing.get('set_alignment_ms_per_solve') or 0:.1f} ms each"
     )
     info("wrote " + ", ".join(shown_path(path) for path in outcome.written.values()))
 

@@ -2,21 +2,28 @@
 
 Modules, one concern each:
 
-    task.py         the task's rules, a DOM indexed for search (DomView), episodes, trajectories
-    optimum.py      the exact optimum |O*| and exact TA, without enumerating trajectories
-    metrics.py      SR, TA, RCS, CSR, TTF
-    agents.py       the agent interface, run_episode, Random, Oracle and the tap heuristic
-    user_agents.py  a user's own agent: loaded, and each call guarded (errors, exit, time-out)
-    env.py          the gymnasium environment, MaskablePPO training, the policy agent
-    policies.py     stored policies: tensors + a real2sim/policy document, never a pickle
-    groups.py       the DOMs per graph: grouped, checked, missing scenarios derived
-    limits.py       the counts evaluate accepts, checked before any work
-    protocol.py     evaluate(): the paper's protocol and its results document
-    aggregate.py    the table, the per-graph summary, pooling results run separately
-    sources.py      which DOMs real2sim evaluate scores, and their workspace
-    stage.py        real2sim evaluate as a stage: the runner, the index, where files go
-    report.py       the paper-layout table (markdown, CSV), the RCS figure, the four inferences
-    paper.py        the paper's published table
+    task.py           the task's rules, a DOM indexed for search (DomView), episodes, trajectories
+    optimum.py        the exact optimum |O*| and exact TA by timestep (ta_time)
+    set_alignment.py  exact TA by node sets (ta_set), a branch and bound over optimal trajectories
+    bounded.py        SR denominators the paper could have run instead (random walks, horizons)
+    metrics.py        SR, TA, RCS, CSR, TTF
+    agents.py         the agent interface, run_episode, Random, Oracle and the tap heuristic
+    user_agents.py    a user's own agent: loaded, and each call guarded (errors, exit, time-out)
+    rewards.py        the learned agents: rewards and observations as the paper gives them
+    env.py            the gymnasium environment, MaskablePPO training, the policy agent
+    policies.py       stored policies: tensors + a real2sim/policy document, never a pickle
+    groups.py         the DOMs per graph: grouped, checked, missing scenarios derived
+    rules.py          the protocol's rules: the paper's (no staying, one object set, ...) or free
+    limits.py         the counts evaluate accepts, checked before any work
+    training.py       each DOM's agents, learned ones trained on their training episodes
+    scoring.py        every agent on every (start, episode) of a DOM: the records
+    protocol.py       evaluate(): the paper's protocol and its results document
+    aggregate.py      the table, the per-graph summary, saturation, pooling separate results
+    sources.py        which DOMs real2sim evaluate scores, and their workspace
+    stage.py          real2sim evaluate as a stage: the runner, the index, where files go
+    report.py         the paper-layout table (markdown, CSV) and the four inferences
+    figures.py        SR/TA beside RCS, and CSR/TTF per episode
+    paper.py          the paper's published table and its ten scans
 
 Heavy libraries (numpy, torch, gymnasium, stable-baselines3, matplotlib) are imported only
 inside the functions that need them.
@@ -25,6 +32,7 @@ inside the functions that need them.
 from __future__ import annotations
 
 from real2sim.evaluate.agents import (
+    AGENT_FACTORIES,
     BUILTIN_AGENTS,
     Agent,
     AgentError,
@@ -51,6 +59,7 @@ from real2sim.evaluate.protocol import (
     for_storage,
     group_doms,
     merge_results,
+    prepare,
     run,
     static_counterpart,
 )
@@ -61,12 +70,16 @@ from real2sim.evaluate.report import (
     rcs_figure,
     write_report,
 )
+from real2sim.evaluate.rewards import LEARNED, LearnedAgent, RewardConfig
+from real2sim.evaluate.set_alignment import SetAlignment, set_alignment
 from real2sim.evaluate.task import DomView, Episode, check_trajectory
 from real2sim.evaluate.user_agents import DEFAULT_AGENT_TIMEOUT, GuardedAgent, load_user_agent
 
 __all__ = [
+    "AGENT_FACTORIES",
     "BUILTIN_AGENTS",
     "DEFAULT_AGENT_TIMEOUT",
+    "LEARNED",
     "Agent",
     "AgentError",
     "Alignment",
@@ -76,10 +89,13 @@ __all__ = [
     "EpisodeSearch",
     "EvaluationConfig",
     "GuardedAgent",
+    "LearnedAgent",
     "Observation",
     "Optimum",
     "OracleAgent",
     "RandomAgent",
+    "RewardConfig",
+    "SetAlignment",
     "TransitAwareAgent",
     "brute_force",
     "check_trajectory",
@@ -94,10 +110,12 @@ __all__ = [
     "markdown_table",
     "merge_results",
     "paper_inferences",
+    "prepare",
     "rcs_figure",
     "relative_change",
     "run",
     "run_episode",
+    "set_alignment",
     "solve",
     "static_counterpart",
     "success_rate",

@@ -10,14 +10,14 @@ An agent is a small object (subclass :class:`Agent`, or anything with the same m
 Memory across the episodes of a trial is allowed (the transit-aware agents rely on it); an
 agent that must not remember clears its state in ``reset``. An :class:`Observation` carries
 what the agent perceives at its node; ``observation.episode`` also gives the true positions of
-every object, which only *privileged* agents (the Oracle, and the RL agents whose observation is
-the supplement's per-node object counts) may read.
+every object, which only *privileged* agents (the Oracle, and the TAP RL agents whose
+observation is the supplement's per-node object counts) may read.
 
 Built in: ``random``, ``oracle`` (greedy, privileged: steps towards the nearest unfound object),
 ``tap`` (transit-aware heuristic, not privileged: plans on the object sightings of earlier
-episodes of the trial), and ``ppo`` / ``tap-ppo`` (MaskablePPO policies, see
-:mod:`real2sim.evaluate.env`). A user's own agent is loaded and guarded by
-:mod:`real2sim.evaluate.user_agents`.
+episodes of the trial), and ``ppo`` / ``tap-ppo`` / ``ppo-dist`` (MaskablePPO policies, see
+:mod:`real2sim.evaluate.rewards` and :mod:`real2sim.evaluate.env`). A user's own agent is
+loaded and guarded by :mod:`real2sim.evaluate.user_agents`.
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ from real2sim.evaluate.task import DomView, Episode
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-BUILTIN_AGENTS: tuple[str, ...] = ("random", "oracle", "tap", "ppo", "tap-ppo")
-LEARNED_AGENTS: tuple[str, ...] = ("ppo", "tap-ppo")
+BUILTIN_AGENTS: tuple[str, ...] = ("random", "oracle", "tap", "ppo", "tap-ppo", "ppo-dist")
+LEARNED_AGENTS: tuple[str, ...] = ("ppo", "tap-ppo", "ppo-dist")
+"""The MaskablePPO agents (:data:`real2sim.evaluate.rewards.LEARNED` describes each)."""
 
 
 @dataclass(frozen=True)
@@ -310,20 +311,27 @@ class TransitAwareAgent(Agent):
         return fresh or observation.moves
 
 
+AGENT_FACTORIES: dict[str, Callable[..., Agent]] = {
+    "random": RandomAgent,
+    "oracle": lambda seed=0, **_: OracleAgent(),
+    "tap": TransitAwareAgent,
+}
+"""The built-in agents that need no training, by name: a plain dict, so another family of
+agents (e.g. LLM agents) can add its entries."""
+
+
 def make_agent(name: str, seed: int = 0, **options: Any) -> Agent:
-    """A built-in agent that needs no training: ``random``, ``oracle`` or ``tap``."""
-    factories: dict[str, Callable[..., Agent]] = {
-        "random": RandomAgent,
-        "oracle": lambda seed=0, **_: OracleAgent(),
-        "tap": TransitAwareAgent,
-    }
+    """A built-in agent that needs no training (:data:`AGENT_FACTORIES`)."""
+    from real2sim.evaluate import llm  # noqa: F401  (registers lgx-embed, tap-lgx-embed)
+
     key = name.strip().lower()
     if key in LEARNED_AGENTS:
         raise InputError(
             f"agent {name!r} is a learned policy: train it on a DOM first "
             "(real2sim.evaluate.env.train_policy) or let evaluate() do it."
         )
-    factory = factories.get(key)
+    factory = AGENT_FACTORIES.get(key)
     if factory is None:
-        raise InputError(f"unknown agent {name!r}; built-in agents: {', '.join(BUILTIN_AGENTS)}.")
+        known = ", ".join(dict.fromkeys([*AGENT_FACTORIES, *LEARNED_AGENTS]))
+        raise InputError(f"unknown agent {name!r}; built-in agents: {known}.")
     return factory(seed=seed, **options)

@@ -25,16 +25,20 @@ def _mean_percent(values: Iterable[float]) -> float | None:
 
 
 def navigation_table(
-    records: Sequence[Mapping[str, Any]], agents: Sequence[str], scenarios: Sequence[str]
+    records: Sequence[Mapping[str, Any]],
+    agents: Sequence[str],
+    scenarios: Sequence[str],
+    ta_field: str = "ta",
 ) -> list[dict[str, Any]]:
-    """Rows of the paper's table: per agent, metric (SR, TA) and scenario (and ``average``)."""
+    """Rows of the paper's table: per agent, metric (SR, TA) and scenario (and ``average``);
+    TA from the records' ``ta_field`` (``ta``: the run's reading, or ``ta_time``/``ta_set``)."""
     by_key: dict[tuple[str, str], list[Mapping[str, Any]]] = defaultdict(list)
     for record in records:
         by_key[(record["agent"], record["scenario"])].append(record)
     dynamic = [s for s in scenarios if s != "static"]
     rows: list[dict[str, Any]] = []
     for agent in agents:
-        for metric, field in (("SR", "sr"), ("TA", "ta")):
+        for metric, field in (("SR", "sr"), ("TA", ta_field)):
             static = _mean_percent(r[field] for r in by_key[(agent, "static")])
             dom_means: list[float] = []
             for scenario in dynamic:
@@ -43,8 +47,45 @@ def navigation_table(
                     dom_means.append(dom)
                 rows.append(_cell(agent, metric, scenario, static, dom))
             average = sum(dom_means) / len(dom_means) if dom_means else None
-            rows.append(_cell(agent, metric, "average", static, average))
+            rows.append({**_cell(agent, metric, "average", static, average), "over": dynamic})
     return rows
+
+
+def average_label(over: Sequence[str]) -> str:
+    """The Average column's title: which scenarios it averages, when not the paper's three."""
+    if len(over) == len(DYNAMIC_SCENARIOS):
+        return "Average"
+    return f"Average of {len(over)} ({', '.join(over)})" if over else "Average"
+
+
+SATURATED_SHARE = 0.5
+"""A graph is saturated when in more than this share of its episodes the optimum is every
+object (or the Oracle finds everything in every scenario)."""
+
+
+def saturation_warnings(
+    records: Sequence[Mapping[str, Any]], graphs: Sequence[Mapping[str, Any]]
+) -> list[str]:
+    """Warnings that a graph cannot tell the agents apart: ``|O*|`` equals every object in most
+    episodes, or the Oracle scores 100 in every one."""
+    warnings = []
+    for index, graph in enumerate(graphs):
+        mine = [r for r in records if r["graph"] == index]
+        episodes = {(r["scenario"], r["start"], r["episode"]): r["optimum"] for r in mine}
+        objects = graph.get("objects", 0)
+        everything = sum(1 for value in episodes.values() if value >= objects)
+        oracle = [r["sr"] for r in mine if r["agent"] == "oracle"]
+        perfect = bool(oracle) and min(oracle) == 1.0
+        if episodes and (everything > SATURATED_SHARE * len(episodes) or perfect):
+            share = round(100 * everything / len(episodes))
+            warnings.append(
+                f"{graph['name']}: saturated: |O*| is every object ({objects}) in {share}% of "
+                "the episodes"
+                + (", the Oracle finds all of them" if perfect else "")
+                + ", so SR, TA and RCS cannot tell the agents apart; use a larger graph, more "
+                "objects or a shorter T."
+            )
+    return warnings
 
 
 def _cell(
@@ -99,6 +140,8 @@ def summarise(
                         "records": len(chosen),
                         "sr": _mean_percent(r["sr"] for r in chosen),
                         "ta": _mean_percent(r["ta"] for r in chosen),
+                        "ta_time": _mean_percent(r.get("ta_time", r["ta"]) for r in chosen),
+                        "ta_set": _mean_percent(r.get("ta_set", r["ta"]) for r in chosen),
                         "found": metrics.mean(r["found"] for r in chosen),
                         "optimum": metrics.mean(r["optimum"] for r in chosen),
                         "ttf": metrics.mean(found_ttf),
@@ -129,13 +172,23 @@ def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         scenarios.extend(s for s in result["params"]["scenarios"] if s not in scenarios)
     order = [s for s in ("static", *DYNAMIC_SCENARIOS) if s in scenarios]
     timing: dict[str, Any] = {}
-    for key in ("optimum_solves", "optimum_seconds", "alignment_solves", "alignment_seconds"):
+    for key in (
+        "optimum_solves",
+        "optimum_seconds",
+        "alignment_solves",
+        "alignment_seconds",
+        "set_alignment_solves",
+        "set_alignment_seconds",
+    ):
         timing[key] = sum(r.get("timing", {}).get(key, 0) for r in results)
     timing["optimum_ms_per_solve"] = per_solve_ms(
         timing["optimum_seconds"], timing["optimum_solves"]
     )
     timing["alignment_ms_per_solve"] = per_solve_ms(
         timing["alignment_seconds"], timing["alignment_solves"]
+    )
+    timing["set_alignment_ms_per_solve"] = per_solve_ms(
+        timing["set_alignment_seconds"], timing["set_alignment_solves"]
     )
     timing["agent_seconds"] = {
         name: round(

@@ -2,20 +2,18 @@
 
 Environment (the supplement's TAP-PPO set-up, on any DOM):
 
-* **Observation**: a float32 vector of ``2|V| + 1`` numbers: the agent's node one-hot (``|V|``),
-  ``t / T``, and for every node the number of *unfound* objects there at ``t`` divided by the
-  number of objects (``|V|``). The counts are the supplement's list ``l``, a snapshot of
-  ``P[t]``; paths are never given.
+* **Observation**: a float32 vector: the agent's node one-hot (``|V|``) and ``t / T``; for TAP
+  agents also, for every node, the number of *unfound* objects there at ``t`` divided by the
+  number of objects (``|V|`` more; the supplement's list ``l``, a snapshot of ``P[t]``; paths
+  are never given). See :mod:`real2sim.evaluate.rewards`.
 * **Action**: ``Discrete(|V|)``, the next node; ``action_masks()`` allows the neighbours of the
   current node and, unless ``no_stay``, the node itself (sb3-contrib's MaskablePPO reads it).
-* **Episode**: a reset draws a DOM episode and a start node (uniformly, from the env's own
+* **Episode**: a reset draws an episode and a start node (uniformly, from the env's own
   seeded generator) and puts the agent there at ``t = 1`` (finding what is there); each step
   moves to ``t + 1``; the episode ends after the step to ``t = T``.
-* **Rewards** after a step to node ``v`` at ``t`` (:class:`RewardConfig`):
-  ``- distance * hops(v, nearest unfound object at t)`` (the paper's RL baseline, R_dist),
-  ``+ interception * #{o unfound before the step : P_o(s) = v for some s in t-4..t}`` (R_I,
-  "a node where a target object has been in the last 5 timesteps"), and
-  ``+ finding * #objects found at t`` (R_f). ``ppo`` uses R_dist alone, ``tap-ppo`` R_I + R_f.
+* **Rewards** after each step: R_dist, R_I and R_f weighted by the agent's
+  :class:`~real2sim.evaluate.rewards.RewardConfig` (``ppo``: R_dist + R_f, ``tap-ppo``:
+  R_I + R_f, ``ppo-dist``: R_dist alone, the former ``ppo``).
 
 Training uses sb3-contrib's MaskablePPO with its default parameters (``MlpPolicy``), seeded, on
 CPU, with SB3's logger writing nowhere. A trained policy is saved under the directory the
@@ -37,7 +35,17 @@ from typing import TYPE_CHECKING, Any
 from real2sim import documents
 from real2sim.errors import InputError
 from real2sim.evaluate import policies
-from real2sim.evaluate.agents import LEARNED_AGENTS, Agent, AgentError, Observation
+from real2sim.evaluate.agents import Agent, AgentError, Observation
+from real2sim.evaluate.rewards import (
+    LEARNED,
+    REWARDS,
+    RewardConfig,
+    encode_observation,
+    learned_agent,
+    observation_size,
+    recent_masks,
+    step_reward,
+)
 from real2sim.evaluate.task import DomView, Episode
 from real2sim.strict_json import cut
 
@@ -46,32 +54,12 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class RewardConfig:
-    """Weights of the three reward terms (see the module docstring)."""
-
-    distance: float = 0.0
-    """alpha of R_dist = -alpha * hops to the nearest unfound object."""
-    interception: float = 0.0
-    """Weight of R_I, per unfound object that was at the node in the last ``window`` steps."""
-    finding: float = 0.0
-    """Weight of R_f, per object found."""
-    window: int = 5
-    """Timesteps R_I looks back, the current one included."""
-
-
-REWARDS: dict[str, RewardConfig] = {
-    "ppo": RewardConfig(distance=0.1),
-    "tap-ppo": RewardConfig(interception=0.1, finding=1.0),
-}
-"""The reward of each learned agent: the paper's RL baseline and TAP-RL."""
-
-
-@dataclass(frozen=True)
 class TrainingConfig:
     """How a learned agent is trained."""
 
     agent: str = "tap-ppo"
-    """``ppo`` (R_dist) or ``tap-ppo`` (R_I + R_f); picks the reward unless ``reward`` is given."""
+    """A learned agent (:data:`~real2sim.evaluate.rewards.LEARNED`): picks the reward and the
+    observation, unless ``reward`` is given."""
     steps: int = 50_000
     """Environment steps of MaskablePPO training."""
     seed: int = 0
@@ -84,20 +72,27 @@ class TrainingConfig:
     def resolved_reward(self) -> RewardConfig:
         if self.reward is not None:
             return self.reward
-        if self.agent not in REWARDS:
-            raise InputError(
-                f"unknown learned agent {self.agent!r}; use one of {', '.join(LEARNED_AGENTS)}."
-            )
-        return REWARDS[self.agent]
+        return learned_agent(self.agent).reward
+
+    @property
+    def observe_objects(self) -> bool:
+        """The agent observes the per-node object counts (TAP agents)."""
+        spec = LEARNED.get(self.agent)
+        return spec.observe_objects if spec is not None else True
 
 
 class FindingSimulator:
     """The environment's logic without gymnasium: one episode at a time, numpy observations."""
 
-    def __init__(self, dom: DomView, reward: RewardConfig, no_stay: bool = False) -> None:
-        self.dom = dom
-        self.reward = reward
-        self.no_stay = no_stay
+    def __init__(
+        self,
+        dom: DomView,
+        reward: RewardConfig,
+        no_stay: bool = False,
+        observe_objects: bool = True,
+    ) -> None:
+        self.dom, self.reward = dom, reward
+        self.no_stay, self.observe_objects = no_stay, observe_objects
         self.successors = dom.successors(no_stay)
         self.size = len(dom.node_ids)
         self._recent: dict[int, list[tuple[int, ...]]] = {}
@@ -108,7 +103,7 @@ class FindingSimulator:
 
     @property
     def observation_size(self) -> int:
-        return 2 * self.size + 1
+        return observation_size(self.size, self.observe_objects)
 
     def begin(self, episode_index: int, start: int) -> np.ndarray:
         self.episode = self.dom.episode(episode_index)
@@ -119,7 +114,7 @@ class FindingSimulator:
     def observation(self) -> np.ndarray:
         if self.episode is None:
             raise InputError("the environment needs a reset before it can be observed.")
-        return encode_observation(self.episode, self.t, self.node, self.found)
+        return encode_observation(self.episode, self.t, self.node, self.found, self.observe_objects)
 
     def action_mask(self) -> np.ndarray:
         import numpy as np
@@ -142,66 +137,22 @@ class FindingSimulator:
         before = self.found
         self.t += 1
         self.node = action
-        here = episode.masks[self.t - 1][action]
-        new = here & ~before
-        self.found = before | here
-        reward = 0.0
-        config = self.reward
-        if config.finding:
-            reward += config.finding * new.bit_count()
-        if config.interception:
+        new = episode.masks[self.t - 1][action] & ~before
+        recent = 0
+        if self.reward.interception:
             recent = self._recent_masks(episode)[self.t - 1][action]
-            reward += config.interception * (recent & ~before).bit_count()
-        if config.distance:
-            reward -= config.distance * self._nearest_unfound(episode)
+        reward = step_reward(self.reward, episode, self.t, action, before, recent)
+        self.found = before | new
         done = self.t >= episode.steps
         info = {"found": self.found.bit_count(), "new": new.bit_count()}
         return self.observation(), reward, done, info
 
     def _recent_masks(self, episode: Episode) -> list[tuple[int, ...]]:
-        """recent[t-1][v]: objects at v at some timestep in t-window+1..t."""
+        """recent[t-1][v]: objects at v at some timestep in t-window+1..t (cached)."""
         table = self._recent.get(episode.index)
         if table is None:
-            window = max(1, self.reward.window)
-            masks = episode.masks
-            table = []
-            for t in range(episode.steps):
-                rows = masks[max(0, t - window + 1) : t + 1]
-                table.append(tuple(_or_all(row[v] for row in rows) for v in range(self.size)))
-            self._recent[episode.index] = table
+            table = self._recent[episode.index] = recent_masks(episode, self.reward.window)
         return table
-
-    def _nearest_unfound(self, episode: Episode) -> int:
-        hops = self.dom.hops[self.node]
-        best = 0
-        first = True
-        for k, v in enumerate(episode.positions[self.t - 1]):
-            if not self.found >> k & 1 and hops[v] >= 0 and (first or hops[v] < best):
-                best, first = hops[v], False
-        return best
-
-
-def _or_all(values: Any) -> int:
-    bits = 0
-    for value in values:
-        bits |= value
-    return bits
-
-
-def encode_observation(episode: Episode, t: int, node: int, found: int) -> np.ndarray:
-    """The observation vector (see the module docstring) for ``node`` at timestep ``t``."""
-    import numpy as np
-
-    size = len(episode.dom.node_ids)
-    vector = np.zeros(2 * size + 1, dtype=np.float32)
-    vector[node] = 1.0
-    vector[size] = t / episode.steps
-    objects = max(1, len(episode.objects))
-    counts = vector[size + 1 :]
-    for k, v in enumerate(episode.positions[t - 1]):
-        if not found >> k & 1:
-            counts[v] += 1.0 / objects
-    return vector
 
 
 @cache
@@ -222,11 +173,13 @@ def _environment_class() -> type:
             no_stay: bool = False,
             episodes: Sequence[int] | None = None,
             starts: Sequence[str] | None = None,
+            observe_objects: bool = True,
         ) -> None:
             super().__init__()
-            self.simulator = FindingSimulator(dom, reward, no_stay)
+            self.simulator = FindingSimulator(dom, reward, no_stay, observe_objects)
+            shape = (self.simulator.observation_size,)
             size = self.simulator.size
-            self.observation_space = spaces.Box(0.0, 1.0, shape=(2 * size + 1,), dtype=np.float32)
+            self.observation_space = spaces.Box(0.0, 1.0, shape=shape, dtype=np.float32)
             self.action_space = spaces.Discrete(size)
             self.episodes = (
                 list(episodes) if episodes is not None else list(range(dom.num_episodes))
@@ -270,15 +223,19 @@ def make_env(
     no_stay: bool = False,
     episodes: Sequence[int] | None = None,
     starts: Sequence[str] | None = None,
+    observe_objects: bool | None = None,
 ) -> Any:
-    """A gymnasium environment over ``dom`` (``reward`` is a RewardConfig or an agent name).
+    """A gymnasium environment over ``dom`` (``reward`` is a RewardConfig or an agent name, whose
+    observation it then takes unless ``observe_objects`` says; a RewardConfig observes them).
 
     ``reset(options={"episode": i, "start": node})`` picks the episode and start explicitly.
     """
     config = REWARDS[reward] if isinstance(reward, str) and reward in REWARDS else reward
     if not isinstance(config, RewardConfig):
         raise InputError(f"unknown reward {reward!r}; use one of {', '.join(REWARDS)}.")
-    return _environment_class()(dom, config, no_stay, episodes, starts)
+    if observe_objects is None:
+        observe_objects = LEARNED[reward].observe_objects if isinstance(reward, str) else True
+    return _environment_class()(dom, config, no_stay, episodes, starts, observe_objects)
 
 
 # ---------------------------------------------------------------------- training
@@ -300,6 +257,8 @@ class TrainedPolicy:
     info: dict[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     """Why a stored policy was not used (damaged, old format): the run's warnings."""
+    observe_objects: bool = True
+    """The policy's observation includes the per-node object counts (TAP agents)."""
 
 
 def policy_key(dom: DomView, config: TrainingConfig) -> str:
@@ -309,15 +268,23 @@ def policy_key(dom: DomView, config: TrainingConfig) -> str:
     return documents.sha256_json(
         {
             "dom": dom.sha256,
-            "agent": config.agent,
-            "reward": asdict(config.resolved_reward()),
-            "steps": config.steps,
-            "seed": config.seed,
-            "no_stay": config.no_stay,
+            **training_params(config),
             "algorithm": "MaskablePPO/MlpPolicy/defaults",
             "sb3_contrib": sb3_contrib.__version__,
         }
     )
+
+
+def training_params(config: TrainingConfig) -> dict[str, Any]:
+    """What a policy is trained with (its key and its document's ``params``)."""
+    return {
+        "agent": config.agent,
+        "reward": asdict(config.resolved_reward()),
+        "steps": config.steps,
+        "seed": config.seed,
+        "no_stay": config.no_stay,
+        "observe_objects": config.observe_objects,
+    }
 
 
 class _TorchThreads:
@@ -344,6 +311,9 @@ def _progress_callback(progress: Callable[[int, int], None], total: int) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class ReportProgress(BaseCallback):
+        def _on_training_start(self) -> None:
+            progress(0, total)  # the bar shows its total before the first 512 steps
+
         def _on_step(self) -> bool:
             if self.num_timesteps % 512 == 0 or self.num_timesteps >= total:
                 progress(min(self.num_timesteps, total), total)
@@ -374,10 +344,11 @@ def _stored_policy(
     none; the reason it cannot be used otherwise (a damaged, planted or old-format file is
     trained again)."""
     size = len(dom.node_ids)
-    stored = policies.load(files, key, policies.expected_model(2 * size + 1, size))
+    inputs = observation_size(size, config.observe_objects)
+    stored = policies.load(files, key, policies.expected_model(inputs, size))
     if not isinstance(stored, policies.Stored):
         return stored
-    env = make_env(dom, config.resolved_reward(), config.no_stay)
+    env = _training_env(dom, config)
     with _TorchThreads(config.threads):
         model = _new_model(env, config.seed, stored.document["model"]["net_arch"])
         try:
@@ -388,6 +359,12 @@ def _stored_policy(
                 f"{files.weights}: weights that do not fit the network ({reason}); trained again."
             )
     return model, stored.document
+
+
+def _training_env(dom: DomView, config: TrainingConfig) -> Any:
+    return make_env(
+        dom, config.resolved_reward(), config.no_stay, observe_objects=config.observe_objects
+    )
 
 
 def train_policy(
@@ -415,22 +392,17 @@ def train_policy(
                 reused=True,
                 path=files.params,
                 info=info,
+                observe_objects=config.observe_objects,
             )
         notes = (stored,) if stored else ()
-    env = make_env(dom, config.resolved_reward(), config.no_stay)
+    env = _training_env(dom, config)
     with _TorchThreads(config.threads):
         model = _new_model(env, config.seed)
         began = time.perf_counter()
         callback = _progress_callback(progress, config.steps) if progress else None
         model.learn(total_timesteps=config.steps, callback=callback)
         seconds = time.perf_counter() - began
-    params = {
-        "agent": config.agent,
-        "reward": asdict(config.resolved_reward()),
-        "steps": config.steps,
-        "seed": config.seed,
-        "no_stay": config.no_stay,
-    }
+    params = training_params(config)
     facts = {
         "key": key,
         "algorithm": "sb3-contrib MaskablePPO, MlpPolicy, default parameters",
@@ -452,11 +424,12 @@ def train_policy(
         path=path,
         info=info,
         notes=notes,
+        observe_objects=config.observe_objects,
     )
 
 
 class PolicyAgent(Agent):
-    """A trained policy as an agent (privileged: it observes the per-node object counts).
+    """A trained policy as an agent (privileged when it observes the per-node object counts).
 
     ``deterministic`` takes the most probable allowed move (SB3's evaluation default);
     otherwise the move is drawn from the masked policy with a generator seeded by
@@ -464,13 +437,12 @@ class PolicyAgent(Agent):
     deterministic policy that stays put; sampling shows what the policy has learned.
     """
 
-    privileged = True
-
     def __init__(
         self, policy: TrainedPolicy, deterministic: bool = True, threads: int = 1, seed: int = 0
     ) -> None:
         self.policy = policy
         self.name = policy.agent
+        self.privileged = policy.observe_objects
         self.deterministic = deterministic
         self.threads = threads
         self.seed = seed
@@ -490,10 +462,11 @@ class PolicyAgent(Agent):
         dom = episode.dom
         v = dom.index[observation.node]
         found = 0
-        for k, name in enumerate(episode.objects):
-            if name in observation.found:
-                found |= 1 << k
-        vector = encode_observation(episode, observation.t, v, found)
+        if self.policy.observe_objects:
+            for k, name in enumerate(episode.objects):
+                if name in observation.found:
+                    found |= 1 << k
+        vector = encode_observation(episode, observation.t, v, found, self.policy.observe_objects)
         mask = np.zeros(len(dom.node_ids), dtype=bool)
         mask[[dom.index[node] for node in observation.moves]] = True
         with _TorchThreads(self.threads):
@@ -525,11 +498,12 @@ def mean_episode_reward(
     cases: Sequence[tuple[int, str]],
     no_stay: bool = False,
     deterministic: bool = True,
+    observe_objects: bool = True,
 ) -> float:
     """The mean return of ``model`` over (episode index, start) ``cases`` of ``dom``."""
     import numpy as np
 
-    simulator = FindingSimulator(dom, reward, no_stay)
+    simulator = FindingSimulator(dom, reward, no_stay, observe_objects)
     total = 0.0
     for episode_index, start in cases:
         observation = simulator.begin(episode_index, dom.node_index(start))

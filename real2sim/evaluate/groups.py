@@ -44,11 +44,12 @@ def group_doms(
 
 
 def counterpart(
-    dom: Mapping[str, Any], scenario: str, episodes: int
+    dom: Mapping[str, Any], scenario: str, episodes: int, seed: int | None = None
 ) -> tuple[dict[str, Any], list[str]]:
-    """A DOM of another scenario on the same graph, T and seed, with the DOM's objects and their
-    places (how the static baseline, or a scenario asked for with ``--scenarios``, is made when
-    it is not given), and the objects left out because none of their places is in the graph.
+    """A DOM of another scenario on the same graph, T and seed (or ``seed``), with the DOM's
+    objects and their places (how the static baseline, or a scenario asked for with
+    ``--scenarios``, is made when it is not given, and the episodes learned agents train on),
+    and the objects left out because none of their places is in the graph.
 
     A random DOM's objects may have no room in the graph: they are dropped from a room-bound
     counterpart (static, semi-routine, routine) and named in the second value.
@@ -82,7 +83,7 @@ def counterpart(
         habits=habits,
         steps=int(dom["steps"]),
         episodes=max(1, episodes),
-        seed=int(dom.get("seed", 0)),
+        seed=int(dom.get("seed", 0)) if seed is None else seed,
     )
     return domify.run(config, dom).document, skipped
 
@@ -181,15 +182,30 @@ def check_given(plan: GraphPlan, episodes: int) -> None:
     check_group({s: d for s, d in plan.given.items() if s in scored}, episodes)
 
 
-def derive(plan: GraphPlan, episodes: int, warnings: list[str]) -> dict[str, Mapping[str, Any]]:
+def graph_label(document: Mapping[str, Any], name: str | None = None) -> str:
+    """How warnings and tables name a graph: its scan id (``graph.name``), else ``name`` (the
+    DOM file it came from), else the start of its sha256."""
+    own = document["graph"].get("graph", {}).get("name")
+    if own:
+        return str(own)[:80]
+    if name:
+        return name[:80]
+    sha = str(document.get("graph_sha256") or documents.sha256_json(document["graph"]))
+    return f"graph {sha[:12]}"
+
+
+def derive(
+    plan: GraphPlan, episodes: int, warnings: list[str], label: str | None = None
+) -> dict[str, Mapping[str, Any]]:
     """The graph's DOMs to score, static first: the given ones and the missing ones made with
     domify from the base DOM (each with a warning saying so)."""
     group = dict(plan.given)
     base = group[plan.base_scenario]
+    label = label or graph_label(base)
     for scenario in plan.missing:
         group[scenario], skipped = counterpart(base, scenario, max(episodes, 1))
         warnings.append(
-            f"graph {str(base.get('graph_sha256', ''))[:12]}: no {scenario} DOM given; derived "
+            f"{label}: no {scenario} DOM given; derived "
             f"one with domify from the {plan.base_scenario} DOM (scenario {scenario}, seed "
             f"{base.get('seed', 0)}, the same T, objects and places"
             + (f"; without {', '.join(skipped)}: no place in the graph)." if skipped else ").")

@@ -77,13 +77,13 @@ class Optimum:
 
 @dataclass(frozen=True)
 class Alignment:
-    """The best agreement of an agent's trajectory with an optimal trajectory."""
+    """The best agreement of an agent's trajectory with an optimal trajectory: ``agreement =
+    max over tau* of #{t : tau*(t) = agent(t)}`` out of ``steps`` (T), an optimal
+    ``trajectory`` achieving it, and the ``states`` the exact pass kept."""
 
     agreement: int
-    """``max over tau* of #{t : tau*(t) = agent(t)}``."""
     steps: int
     trajectory: tuple[str, ...]
-    """An optimal trajectory achieving ``agreement``."""
     states: int
 
     @property
@@ -353,6 +353,20 @@ class EpisodeSearch:
         self._suffix[key] = suffixes
         return suffixes
 
+    def live(self, t: int, v: int) -> int:
+        """The objects a walk at ``v`` at timestep index ``t`` (0-based) can still find later."""
+        return self._live[t][v]
+
+    def on_optimal(self, suffix: _Suffixes, t: int, v: int, found: int) -> bool:
+        """Can a prefix at (t, v) that has found ``found`` still end in an optimal trajectory?"""
+        kept = found & self._live[t][v]
+        return self._alive(suffix, t, v, [(kept, found.bit_count() - kept.bit_count())])[0]
+
+    @staticmethod
+    def suffix_nodes(suffix: _Suffixes) -> list[set[int]]:
+        """Per timestep index, the nodes where an optimal trajectory can be."""
+        return [set(layer) for layer in suffix.layers]
+
     @staticmethod
     def _alive(suffix: _Suffixes, t: int, v: int, states: Sequence[tuple[int, int]]) -> list[bool]:
         """For forward states ``(L, d)`` at (t, v): does some suffix complete them to |O*|?"""
@@ -462,12 +476,11 @@ class EpisodeSearch:
         """
         r = self._start_index(optimum.start)
         suffix = self.suffix_sets(r, optimum.value)
-        live, masks, succ, ids = self._live, self.masks, self.succ, self.dom.node_ids
+        masks, succ, ids = self.masks, self.succ, self.dom.node_ids
         last = self.steps - 1
 
         def alive(t: int, v: int, found: int) -> bool:
-            kept = found & live[t][v]
-            return self._alive(suffix, t, v, [(kept, found.bit_count() - kept.bit_count())])[0]
+            return self.on_optimal(suffix, t, v, found)
 
         def walk(t: int, v: int, found: int, path: list[int]) -> Iterator[tuple[str, ...]]:
             if t == last:

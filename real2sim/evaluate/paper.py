@@ -9,6 +9,27 @@ from __future__ import annotations
 from decimal import Decimal
 
 PAPER_SCENARIOS: tuple[str, ...] = ("random", "semi-routine", "routine", "average")
+
+PAPER_SCANS: tuple[str, ...] = (
+    "Z6MFQCViBuw",
+    "QUCTc6BB5sX",
+    "X7HyMhZNoso",
+    "oLBMNvg9in8",
+    "2azQ1b91cZZ",
+    "TbHJrupSAjP",
+    "8194nk5LbLH",
+    "zsNo4HB9uLZ",
+    "EU6Fwq7SyZv",
+    "x8F5xyUWy9e",
+)
+"""The ten Matterport3D scans of the paper's table (supplement), cheapest to score first."""
+
+
+def is_paper_scan(name: str) -> bool:
+    """One of the paper's ten scans (its rows are only comparable on them)."""
+    return name in PAPER_SCANS
+
+
 """Column groups of the table (Fully-Routine is real2sim's ``routine``)."""
 
 PAPER_POLICIES: tuple[str, ...] = ("Random", "Oracle", "RL", "TAP-RL", "LLM", "TAP-LLM")

@@ -1,30 +1,33 @@
 """The paper's evaluation protocol: agents x scenarios x starts x episodes, scored against the
 exact optimum, aggregated into the layout of the paper's Table of navigation results.
 
-First, every count is checked without any work (:func:`plan`, ``limits``). Then, for each
+First, every count is checked without any work (:func:`plan`, ``limits``) and the rules are
+resolved (:mod:`~real2sim.evaluate.rules`: the paper's, or the DOMs as given). Then, for each
 graph (a group of DOMs of one scene graph, one DOM per scenario; the static scenario is the
 baseline and is derived with ``domify`` when not given, ``groups``):
 
-1. ``|r|`` start nodes are drawn once with ``random.Random(seed).sample(nodes, |r|)`` (nodes in
+1. The DOMs are prepared by the rules (:func:`prepare`): the paper protocol keeps the same
+   object set in every scenario and, by default, one static placement for every episode.
+2. ``|r|`` start nodes are drawn once with ``random.Random(seed).sample(nodes, |r|)`` (nodes in
    the DOM's order; all of them, with a warning, when the graph has fewer), and used for every
    scenario and agent.
-2. For every scenario, start and episode ``e = 1..E`` (the DOM's first ``E`` episodes), the
-   optimum ``|O*|`` is computed exactly; every agent runs the episode from the start for ``T``
-   steps; SR, TA (exact) and TTF are recorded. A *trial* is the ``E`` episodes of one start:
+3. For every scenario, start and episode ``e = 1..E`` (the DOM's first ``E`` episodes), the
+   optimum ``|O*|`` is computed exactly (under the same move rule as the agents); every agent
+   runs the episode from the start for ``T`` steps; SR, both TA readings (exact) and TTF are
+   recorded (:mod:`~real2sim.evaluate.scoring`). A *trial* is the ``E`` episodes of one start:
    ``start_trial`` is called before them, so agents may remember across them.
-3. Learned agents (``ppo``, ``tap-ppo``) are trained once per DOM (MaskablePPO, defaults) and
-   cached under ``policy_dir``.
-4. Per agent and scenario, SR and TA are averaged over every (graph, start, episode) record;
+4. Learned agents (``ppo``, ``tap-ppo``, ``ppo-dist``) are trained once per DOM (MaskablePPO,
+   defaults) on its training episodes and cached under ``policy_dir``
+   (:mod:`~real2sim.evaluate.training`).
+5. Per agent and scenario, SR and TA are averaged over every (graph, start, episode) record;
    the table gives, per dynamic scenario, ``Static`` (the static scenario's mean), ``DOM`` (the
-   scenario's mean) and ``RCS``; the ``average`` column averages the scenarios' DOM means and
-   takes the RCS of that against Static.
+   scenario's mean) and ``RCS``; the ``average`` column averages the DOM means of the scenarios
+   run and takes the RCS of that against Static.
 """
 
 from __future__ import annotations
 
 import random
-import time
-from collections import defaultdict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -32,13 +35,14 @@ from typing import Any
 
 from real2sim import documents, domify
 from real2sim.errors import GraphError, InputError
-from real2sim.evaluate import limits, metrics
-from real2sim.evaluate.agents import LEARNED_AGENTS, Agent, make_agent, run_episode
+from real2sim.evaluate import limits
+from real2sim.evaluate import rules as protocol_rules
+from real2sim.evaluate.agents import LEARNED_AGENTS, Agent, make_agent
 from real2sim.evaluate.aggregate import (
     DYNAMIC_SCENARIOS,
     merge_results,
     navigation_table,
-    per_solve_ms,
+    saturation_warnings,
     summarise,
 )
 from real2sim.evaluate.groups import (
@@ -46,14 +50,17 @@ from real2sim.evaluate.groups import (
     check_given,
     counterpart,
     derive,
+    graph_label,
     group_doms,
     plan_graph,
     static_counterpart,
 )
-from real2sim.evaluate.optimum import Alignment, EpisodeSearch, Optimum
+from real2sim.evaluate.paper import is_paper_scan
+from real2sim.evaluate.scoring import TA_READINGS, Scoring
 from real2sim.evaluate.task import DomView, dom_content_sha256
+from real2sim.evaluate.training import RUN_FACTS, AgentMaker
 from real2sim.evaluate.user_agents import DEFAULT_AGENT_TIMEOUT, check_timeout, guarded
-from real2sim.strict_json import cut
+from real2sim.strict_json import cut, shown
 
 __all__ = [
     "DEFINITIONS",
@@ -71,6 +78,8 @@ __all__ = [
     "merge_results",
     "navigation_table",
     "plan",
+    "prepare",
+    "resolve_rules",
     "run",
     "static_counterpart",
     "summarise",
@@ -81,11 +90,16 @@ RESULTS_VERSION = documents.CURRENT_VERSIONS[RESULTS_KIND]
 """The results document's version (an alias of ``documents.CURRENT_VERSIONS["results"]``)."""
 
 DEFINITIONS: dict[str, str] = {
-    "task": "tau(1)=start; tau(t+1) is a neighbour of tau(t) or tau(t) itself (not with "
-    "no_stay); objects at tau(t) at t are found, t=1 included; score |O_tau|, distinct objects",
-    "SR": "|O_tau| / |O_tau*| per episode (1 when |O_tau*| = 0)",
-    "TA": "max over optimal tau* of #{t: tau*(t) = tau(t)} / T per episode (exact)",
+    "task": "tau(1)=start; tau(t+1) is a neighbour of tau(t) or, unless no_stay, tau(t) itself; "
+    "objects at tau(t) at t are found, t=1 included; score |O_tau|, distinct objects",
+    "SR": "|O_tau| / |O_tau*| per episode (1 when |O_tau*| = 0); |O_tau*| the exact optimum "
+    "under the same move rule",
+    "TA": "the reading params.ta names (ta_time or ta_set)",
+    "ta_time": "max over optimal tau* of #{t: tau*(t) = tau(t)} / T per episode (exact)",
+    "ta_set": "max over optimal tau* of |set(tau) & set(tau*)| / |set(tau*)| per episode (exact "
+    "unless a warning says a solve reached its budget)",
     "RCS": "(DOM - static) / max(DOM, static) * 100",
+    "average": "the mean of the DOM means of the scenarios run (its 'over' lists them)",
     "CSR": "sum of found / sum of |O_tau*| over episodes 1..e, pooled over starts",
     "TTF": "moves before the first object is found (0 if one is at the start); null if none",
     "units": "table, summary sr/ta and csr are percentages; records sr/ta are fractions",
@@ -97,7 +111,7 @@ class EvaluationConfig:
     """What ``real2sim evaluate`` was asked to do."""
 
     agents: tuple[str | Agent, ...] = ("random", "oracle", "tap", "ppo", "tap-ppo")
-    """Built-in agent names (random, oracle, tap, ppo, tap-ppo) or Agent instances."""
+    """Built-in agent names (random, oracle, tap, ppo, tap-ppo, ppo-dist) or Agent instances."""
     starts: int = 10
     """|r|, start nodes per graph (fewer if the graph is smaller: the results record how many
     were used, with a warning)."""
@@ -107,14 +121,25 @@ class EvaluationConfig:
     """Seed of the start nodes, of the random agents and of RL training."""
     scenarios: tuple[str, ...] | None = None
     """Dynamic scenarios to evaluate; None: every one given. The static baseline is always run."""
-    no_stay: bool = False
-    """Forbid staying at a node: every move goes to a neighbour."""
+    protocol: str = "auto"
+    """paper, free, or auto (paper for Matterport3D scans): see :mod:`~real2sim.evaluate.rules`."""
+    no_stay: bool | None = None
+    """Forbid staying at a node (every move goes to a neighbour); None: as the protocol says
+    (paper: forbidden)."""
+    static_seed: str | None = None
+    """Static placements: ``fixed`` (episode 1's in every episode) or ``per-episode``; None: as
+    the protocol says (paper: fixed)."""
+    train_episodes: int | None = None
+    """Episodes learned agents train on, on other seeds than the tested ones; 0: the tested
+    episodes; None: as the protocol says (paper: E, free: 0)."""
+    ta: str = "time"
+    """The TA reading the table shows: ``time`` (timestep agreement) or ``set`` (node sets)."""
     train_steps: int = 50_000
     """MaskablePPO environment steps per learned agent and DOM."""
     policy_dir: Path | None = None
     """Where trained policies are saved and found again; None: train every time, keep nothing."""
     keep_trajectories: bool = False
-    """Store every agent trajectory (and an aligned optimal one) in the records."""
+    """Store every agent trajectory (and optimal ones) in the records."""
     threads: int = 1
     """torch threads for training and acting."""
     sample_policies: bool = False
@@ -133,7 +158,10 @@ def choose_starts(dom: DomView, count: int, seed: int, no_stay: bool = False) ->
     """``random.Random(seed).sample`` of the DOM's nodes (nodes with a neighbour if no_stay)."""
     nodes = [node for node in dom.node_ids if not no_stay or dom.neighbours[dom.index[node]]]
     if not nodes:
-        raise GraphError("no node to start from: with --no-stay every start needs a neighbour.")
+        raise GraphError(
+            f"{dom.source}: no node to start from: without staying every start needs a "
+            "neighbour; allow staying (--stay or --protocol free)."
+        )
     return random.Random(seed).sample(nodes, min(count, len(nodes)))
 
 
@@ -149,11 +177,13 @@ def evaluate(
 ) -> dict[str, Any]:
     """Run the protocol on one graph's DOMs (scenario -> DOM) or a list of such mappings.
 
-    ``options`` are the other :class:`EvaluationConfig` fields (``no_stay``, ``train_steps``,
-    ``policy_dir``, ``scenarios``, ...) and ``inputs`` / ``log`` of :func:`run`.
+    ``options`` are the other :class:`EvaluationConfig` fields (``protocol``, ``no_stay``,
+    ``train_steps``, ``policy_dir``, ``scenarios``, ...) and ``inputs`` / ``log`` / ``names``
+    of :func:`run`.
     """
     inputs = options.pop("inputs", ())
     log = options.pop("log", None)
+    names = options.pop("names", None)
     config = EvaluationConfig(
         agents=tuple(agents), starts=starts, episodes=episodes, seed=seed, **options
     )
@@ -162,7 +192,7 @@ def evaluate(
         if isinstance(dom_documents_by_scenario, Mapping)
         else list(dom_documents_by_scenario)
     )
-    return run(config, groups, inputs=inputs, progress=progress, log=log)
+    return run(config, groups, inputs=inputs, progress=progress, log=log, names=names)
 
 
 def plan(
@@ -177,6 +207,9 @@ def plan(
         train_steps=config.train_steps,
         learning=_uses_learning(config),
     )
+    protocol_rules.check_options(config.protocol, config.static_seed, config.train_episodes)
+    if config.ta not in TA_READINGS:
+        raise InputError(f"--ta {shown(config.ta)}: use one of {', '.join(TA_READINGS)}.")
     if not config.agents:
         raise InputError("no agents to evaluate; give --agents, e.g. random,oracle,tap.")
     if not groups:
@@ -205,6 +238,45 @@ def plan(
     return plans
 
 
+def resolve_rules(
+    config: EvaluationConfig, groups: Sequence[Mapping[str, Mapping[str, Any]]]
+) -> protocol_rules.Rules:
+    """The rules ``config`` asks for on these DOMs (auto: paper for Matterport3D scans)."""
+    return protocol_rules.resolve(
+        config.protocol,
+        groups,
+        config.episodes,
+        no_stay=config.no_stay,
+        static_seed=config.static_seed,
+        train_episodes=config.train_episodes,
+    )
+
+
+def prepare(
+    config: EvaluationConfig,
+    groups: Sequence[Mapping[str, Mapping[str, Any]]],
+    warnings: list[str],
+    names: Sequence[str | None] | None = None,
+) -> tuple[protocol_rules.Rules, list[dict[str, Mapping[str, Any]]], list[str]]:
+    """The rules, each graph's DOMs as they are scored (static first: derived where missing,
+    then the protocol's object set and static placements) and each graph's label."""
+    plans = plan(config, groups)
+    rules = resolve_rules(config, groups)
+    labels = [
+        graph_label(p.given[p.base_scenario], names[i] if names else None)
+        for i, p in enumerate(plans)
+    ]
+    prepared = []
+    for graph_plan, label in zip(plans, labels, strict=True):
+        group = derive(graph_plan, config.episodes, warnings, label)
+        if rules.same_objects:
+            group = protocol_rules.common_objects(group, label, warnings)
+        if rules.static_seed == "fixed":
+            group = {**group, "static": protocol_rules.fix_static(group["static"])}
+        prepared.append(group)
+    return rules, prepared, labels
+
+
 def run(
     config: EvaluationConfig,
     groups: Sequence[Mapping[str, Mapping[str, Any]]],
@@ -212,47 +284,64 @@ def run(
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] | None = None,
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
+    names: Sequence[str | None] | None = None,
 ) -> dict[str, Any]:
     """The protocol (module docstring) on every graph of ``groups``; returns a results document
     (with the run's ``timing``; :func:`for_storage` is what to write).
 
     ``progress(done, total)`` counts agent episodes; ``training_progress(description)`` gives a
-    ``(steps done, steps)`` callback for each policy trained. A user's agent (an Agent
-    instance) runs guarded (:mod:`~real2sim.evaluate.user_agents`): its failure, exit or
+    ``(steps done, steps)`` callback for each policy trained; ``names`` name the graphs in
+    warnings where the graph has no name of its own (e.g. the DOM files). A user's agent (an
+    Agent instance) runs guarded (:mod:`~real2sim.evaluate.user_agents`): its failure, exit or
     time-out is an AgentError naming it."""
-    plans = plan(config, groups)
     warnings: list[str] = []
-    prepared = [derive(graph_plan, config.episodes, warnings) for graph_plan in plans]
-    views = [DomView(group["static"], source="static DOM") for group in prepared]
-    start_nodes = [choose_starts(v, config.starts, config.seed, config.no_stay) for v in views]
-    warnings.extend(_fewer_starts(config, views, start_nodes))
+    rules, prepared, labels = prepare(config, groups, warnings, names)
+    config = replace(config, no_stay=rules.no_stay)
+    views = [DomView(group["static"], source=f"{label} static DOM")
+             for group, label in zip(prepared, labels, strict=True)]  # fmt: skip
+    start_nodes = [choose_starts(v, config.starts, config.seed, rules.no_stay) for v in views]
+    warnings.extend(_fewer_starts(config, labels, start_nodes, rules.no_stay))
     guards = [guarded(a, config.agent_timeout) for a in config.agents if not isinstance(a, str)]
     config = replace(config, agents=tuple(_with_guards(config.agents, guards)))
     total = sum(
         len(group) * len(starts) * config.episodes * len(config.agents)
         for group, starts in zip(prepared, start_nodes, strict=True)
     )
-    scoring = _Scoring(config, total, progress)
+    scoring = Scoring(
+        [agent_name(agent) for agent in config.agents],
+        episodes=config.episodes,
+        no_stay=rules.no_stay,
+        ta=config.ta,
+        keep_trajectories=config.keep_trajectories,
+        total=total,
+        progress=progress,
+    )
+    maker = AgentMaker(config, rules, log, training_progress)
     graphs: list[dict[str, Any]] = []
     try:
-        for graph_index, (group, static_view, starts) in enumerate(
-            zip(prepared, views, start_nodes, strict=True)
+        for index, (group, static_view, starts, label) in enumerate(
+            zip(prepared, views, start_nodes, labels, strict=True)
         ):
-            graphs.append(_graph_entry(group, static_view, starts))
+            graphs.append(_graph_entry(group, static_view, starts, label, config.episodes))
             for scenario, document in group.items():
-                view = static_view if scenario == "static" else DomView(document, f"{scenario} DOM")
-                agents = _instantiate(
-                    config, view, scenario, graph_index, scoring.training, log, training_progress
+                view = (
+                    static_view
+                    if scenario == "static"
+                    else DomView(document, f"{label} {scenario} DOM")
                 )
-                scoring.scenario(graph_index, scenario, view, starts, agents)
+                agents = maker.make(view, document, scenario, index, label)
+                scoring.scenario(index, scenario, view, starts, agents)
             if log is not None:
-                nodes = len(static_view.node_ids)
-                log(f"graph {graph_index + 1}/{len(prepared)} done ({nodes} nodes)")
+                log(f"{label} done ({len(static_view.node_ids)} nodes)")
     finally:
         for guard in guards:
             guard.close()
+    scoring.training = maker.entries
+    warnings.extend(scoring.inexact_warning())
     used_starts = max(len(starts) for starts in start_nodes)
-    return _results_document(config, prepared, graphs, inputs, scoring, warnings, used_starts)
+    return _results_document(
+        config, rules, prepared, graphs, inputs, scoring, warnings, used_starts
+    )
 
 
 def _with_guards(agents: Sequence[str | Agent], guards: Sequence[Agent]) -> list[str | Agent]:
@@ -266,137 +355,49 @@ def _uses_learning(config: EvaluationConfig) -> bool:
 
 
 def _fewer_starts(
-    config: EvaluationConfig, views: Sequence[DomView], start_nodes: Sequence[Sequence[str]]
+    config: EvaluationConfig,
+    labels: Sequence[str],
+    start_nodes: Sequence[Sequence[str]],
+    no_stay: bool,
 ) -> list[str]:
     """A warning per graph with fewer possible start nodes than --starts asked for."""
     return [
-        f"graph {view.graph_sha256[:12]}: {len(starts)} start nodes used, not "
-        f"{cut(str(config.starts))} (--starts): the graph has only {len(starts)} nodes"
-        + (" with a neighbour" if config.no_stay else "")
+        f"{label}: {len(starts)} start nodes used, not {cut(str(config.starts))} (--starts): "
+        f"the graph has only {len(starts)} nodes"
+        + (" with a neighbour" if no_stay else "")
         + " to start from."
-        for view, starts in zip(views, start_nodes, strict=True)
+        for label, starts in zip(labels, start_nodes, strict=True)
         if len(starts) < config.starts
     ]
 
 
 def _graph_entry(
-    group: Mapping[str, Mapping[str, Any]], static_view: DomView, starts: list[str]
+    group: Mapping[str, Mapping[str, Any]],
+    static_view: DomView,
+    starts: list[str],
+    label: str,
+    episodes: int,
 ) -> dict[str, Any]:
+    static = group["static"]
     return {
         "graph_sha256": static_view.graph_sha256,
+        "name": label,
+        "matterport": protocol_rules.is_matterport(static),
+        "paper_scan": protocol_rules.is_matterport(static) and is_paper_scan(label),
         "nodes": len(static_view.node_ids),
-        "edges": len(group["static"]["graph"]["edges"]),
+        "edges": len(static["graph"]["edges"]),
         "steps": static_view.steps,
         "objects": len(static_view.objects),
+        "object_names": list(static_view.objects),
         "starts": starts,
         "doms": {s: dom_content_sha256(d) for s, d in group.items()},
+        "test_seeds": {s: protocol_rules.episode_seeds(d, episodes) for s, d in group.items()},
     }
 
 
-@dataclass
-class _Timing:
-    optimum_seconds: float = 0.0
-    optimum_solves: int = 0
-    alignment_seconds: float = 0.0
-    alignment_solves: int = 0
-
-
-class _Scoring:
-    """The records of one run, its training entries and what the scoring cost."""
-
-    def __init__(
-        self, config: EvaluationConfig, total: int, progress: Callable[[int, int], None] | None
-    ) -> None:
-        self.config = config
-        self.names = [agent_name(agent) for agent in config.agents]
-        self.total = total
-        self.progress = progress
-        self.done = 0
-        self.timing = _Timing()
-        self.agent_seconds: dict[str, float] = defaultdict(float)
-        self.records: list[dict[str, Any]] = []
-        self.training: list[dict[str, Any]] = []
-
-    def scenario(
-        self, graph: int, scenario: str, view: DomView, starts: Sequence[str], agents: list[Agent]
-    ) -> None:
-        """Every agent on every (start, episode) of one DOM, scored against the optimum."""
-        config = self.config
-        searches = [EpisodeSearch(view.episode(e), config.no_stay) for e in range(config.episodes)]
-        optimum_cache: dict[tuple[Any, str], Optimum] = {}
-        self.alignment_cache: dict[tuple[Any, str, tuple[str, ...]], Alignment] = {}
-        for start in starts:
-            for agent in agents:
-                agent.start_trial(view, start)
-            for search in searches:
-                key = (search.episode.positions, start)
-                optimum = optimum_cache.get(key)
-                if optimum is None:
-                    began = time.perf_counter()
-                    optimum = search.optimum(start)
-                    self.timing.optimum_seconds += time.perf_counter() - began
-                    self.timing.optimum_solves += 1
-                    optimum_cache[key] = optimum
-                for name, agent in zip(self.names, agents, strict=True):
-                    self._episode(graph, scenario, search, start, optimum, name, agent)
-            for search in searches:
-                search.clear_cache()
-
-    def _episode(
-        self, graph: int, scenario: str, search: EpisodeSearch, start: str, optimum: Optimum,
-        name: str, agent: Agent,
-    ) -> None:  # fmt: skip
-        episode = search.episode
-        began = time.perf_counter()
-        outcome = run_episode(agent, episode, start, self.config.no_stay)
-        self.agent_seconds[name] += time.perf_counter() - began
-        align_key = (episode.positions, start, outcome.trajectory)
-        alignment = self.alignment_cache.get(align_key)
-        if alignment is None:
-            began = time.perf_counter()
-            alignment = search.alignment(optimum, outcome.trajectory)
-            self.timing.alignment_seconds += time.perf_counter() - began
-            self.timing.alignment_solves += 1
-            self.alignment_cache[align_key] = alignment
-        record: dict[str, Any] = {
-            "graph": graph,
-            "scenario": scenario,
-            "agent": name,
-            "start": start,
-            "episode": episode.number,
-            "found": outcome.found,
-            "optimum": optimum.value,
-            "agreement": alignment.agreement,
-            "sr": metrics.success_rate(outcome.found, optimum.value),
-            "ta": alignment.agreement / episode.steps,
-            "ttf": metrics.time_to_find(outcome.found_per_step),
-        }
-        if self.config.keep_trajectories:
-            record["trajectory"] = list(outcome.trajectory)
-            record["aligned_optimal"] = list(alignment.trajectory)
-        self.records.append(record)
-        self.done += 1
-        if self.progress is not None:
-            self.progress(self.done, self.total)
-
-    def timing_entry(self) -> dict[str, Any]:
-        timing = self.timing
-        return {
-            "optimum_solves": timing.optimum_solves,
-            "optimum_seconds": round(timing.optimum_seconds, 3),
-            "optimum_ms_per_solve": per_solve_ms(timing.optimum_seconds, timing.optimum_solves),
-            "alignment_solves": timing.alignment_solves,
-            "alignment_seconds": round(timing.alignment_seconds, 3),
-            "alignment_ms_per_solve": per_solve_ms(
-                timing.alignment_seconds, timing.alignment_solves
-            ),
-            "agent_seconds": {name: round(self.agent_seconds[name], 3) for name in self.names},
-        }
-
-
 def _results_document(
-    config: EvaluationConfig, prepared: Sequence[Mapping[str, Any]],
-    graphs: list[dict[str, Any]], inputs: Iterable[Mapping[str, Any]], scoring: _Scoring,
+    config: EvaluationConfig, rules: protocol_rules.Rules, prepared: Sequence[Mapping[str, Any]],
+    graphs: list[dict[str, Any]], inputs: Iterable[Mapping[str, Any]], scoring: Scoring,
     warnings: list[str], used_starts: int,
 ) -> dict[str, Any]:  # fmt: skip
     """The results document: ``params`` record the starts really used (at most the nodes)."""
@@ -409,6 +410,9 @@ def _results_document(
     ]
     learning = _uses_learning(config)
     records = scoring.records
+    warnings.extend(saturation_warnings(records, graphs))
+    for graph in graphs:
+        graph["saturated"] = any(w.startswith(f"{graph['name']}: saturated") for w in warnings)
     return documents.new_document(
         RESULTS_KIND,
         params={
@@ -417,7 +421,12 @@ def _results_document(
             "episodes": config.episodes,
             "seed": config.seed,
             "scenarios": scenarios_run,
-            "no_stay": config.no_stay,
+            "protocol": rules.protocol,
+            "no_stay": rules.no_stay,
+            "same_objects": rules.same_objects,
+            "static_seed": rules.static_seed,
+            "train_episodes": rules.train_episodes if learning else None,
+            "ta": config.ta,
             "train_steps": config.train_steps if learning else None,
             "sample_policies": config.sample_policies if learning else None,
         },
@@ -432,11 +441,6 @@ def _results_document(
         warnings=warnings,
         records=records,
     )
-
-
-RUN_FACTS: tuple[str, ...] = ("seconds", "reused", "policy_path", "notes")
-"""Training entries' fields that describe this run (how long, from the cache or not, where,
-why a stored policy was not used), not its results."""
 
 
 def for_storage(results: Mapping[str, Any]) -> dict[str, Any]:
@@ -463,65 +467,3 @@ def _learning_versions() -> dict[str, str]:
         "stable_baselines3": stable_baselines3.__version__,
         "sb3_contrib": sb3_contrib.__version__,
     }
-
-
-def _instantiate(
-    config: EvaluationConfig,
-    dom: DomView,
-    scenario: str,
-    graph_index: int,
-    training: list[dict[str, Any]],
-    log: Callable[[str], None] | None,
-    training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
-) -> list[Agent]:
-    """The agents for one DOM: built-ins made fresh, learned ones trained (or loaded)."""
-    agents: list[Agent] = []
-    for spec in config.agents:
-        if not isinstance(spec, str):
-            agents.append(spec)
-            continue
-        name = agent_name(spec)
-        if name not in LEARNED_AGENTS:
-            agents.append(make_agent(name, seed=config.seed))
-            continue
-        from real2sim.evaluate import env
-
-        description = f"{name} on the {scenario} DOM of graph {graph_index + 1}"
-        if log is not None:
-            log(f"policy for {description}")
-        policy = env.train_policy(
-            dom,
-            env.TrainingConfig(
-                agent=name,
-                steps=config.train_steps,
-                seed=config.seed,
-                no_stay=config.no_stay,
-                threads=config.threads,
-            ),
-            directory=config.policy_dir,
-            progress=training_progress(f"training {description}") if training_progress else None,
-        )
-        training.append(
-            {
-                "graph": graph_index,
-                "scenario": scenario,
-                "agent": name,
-                "steps": policy.steps,
-                "key": policy.key,
-                "policy": policy.path.name if policy.path is not None else None,
-                # Run facts, not results: for_storage() leaves them out of the document.
-                "seconds": round(policy.seconds, 3),
-                "reused": policy.reused,
-                "policy_path": str(policy.path) if policy.path is not None else None,
-                "notes": list(policy.notes),
-            }
-        )
-        agents.append(
-            env.PolicyAgent(
-                policy,
-                deterministic=not config.sample_policies,
-                threads=config.threads,
-                seed=config.seed,
-            )
-        )
-    return agents

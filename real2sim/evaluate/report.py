@@ -1,5 +1,6 @@
-"""Outputs of an evaluation: the paper-layout table (markdown, CSV), the RCS figure, and the
-paper's four inferences checked on our numbers."""
+"""Outputs of an evaluation: the paper-layout table (markdown, CSV) with what a reader needs
+to read it (the definitions, the rules, the training budget, the warnings), the figures, and
+the paper's four inferences checked on our numbers."""
 
 from __future__ import annotations
 
@@ -7,21 +8,41 @@ import csv
 import io
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from real2sim import documents
+from real2sim.evaluate.aggregate import average_label
+from real2sim.evaluate.figures import SCENARIO_TITLES, csr_figure, rcs_figure
 from real2sim.evaluate.paper import PAPER_POLICY_OF, PAPER_SCENARIOS, paper_table
 
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
+__all__ = [
+    "SCENARIO_TITLES",
+    "caption",
+    "csr_figure",
+    "csv_table",
+    "definitions_lines",
+    "inferences_markdown",
+    "markdown_table",
+    "paper_inferences",
+    "rcs_figure",
+    "shows_paper_rows",
+    "write_report",
+]
 
-SCENARIO_TITLES: dict[str, str] = {
-    "static": "Static",
-    "random": "Random",
-    "semi-routine": "Semi-Routine",
-    "routine": "Fully-Routine",
-    "average": "Average",
+TA_LINES: dict[str, str] = {
+    "time": "TA = max over the optimal trajectories tau* of the share of timesteps t at which "
+    "tau*(t) is the agent's node (ta_time).",
+    "set": "TA = max over the optimal trajectories tau* of |nodes of tau and tau*| / |nodes of "
+    "tau*|, whenever each was there (ta_set).",
 }
+SR_LINE = (
+    "SR = objects the agent found / the most any trajectory finds (|O*|, the exact optimum "
+    "under the same moves), per episode, averaged."
+)
+RCS_LINE = (
+    "RCS = (DOM - Static) / max(DOM, Static) x 100: 0 means the agent does as well with moving "
+    "objects as with static ones."
+)
 
 
 def _fmt(value: float | None, signed: bool = False) -> str:
@@ -39,6 +60,28 @@ def _columns(results: Mapping[str, Any]) -> list[str]:
     return [s for s in PAPER_SCENARIOS if s in present]
 
 
+def _average_over(results: Mapping[str, Any]) -> list[str]:
+    for row in results["table"]:
+        if row["scenario"] == "average":
+            return list(row.get("over", ("random", "semi-routine", "routine")))
+    return []
+
+
+def _title(results: Mapping[str, Any], scenario: str) -> str:
+    if scenario == "average":
+        return average_label(_average_over(results))
+    return SCENARIO_TITLES[scenario]
+
+
+def shows_paper_rows(results: Mapping[str, Any], paper_rows: bool | None = None) -> bool:
+    """The paper's rows are comparable only on the paper's scans: shown when every graph is
+    one (``paper_rows`` True or False forces)."""
+    if paper_rows is not None:
+        return paper_rows
+    graphs = results.get("graphs", [])
+    return bool(graphs) and all(graph.get("paper_scan") for graph in graphs)
+
+
 def markdown_table(results: Mapping[str, Any], compare_paper: bool = False) -> str:
     """The table in the paper's layout; with ``compare_paper`` the paper's row follows ours."""
     cells = _cells(results)
@@ -46,7 +89,7 @@ def markdown_table(results: Mapping[str, Any], compare_paper: bool = False) -> s
     agents = list(results["params"]["agents"])
     header = ["Policy", "Metric (%)"]
     for scenario in columns:
-        title = SCENARIO_TITLES[scenario]
+        title = _title(results, scenario)
         header += [f"{title} Static", f"{title} DOM", f"{title} RCS"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     paper = paper_table() if compare_paper else {}
@@ -71,6 +114,41 @@ def markdown_table(results: Mapping[str, Any], compare_paper: bool = False) -> s
     return "\n".join(lines) + "\n"
 
 
+def caption(results: Mapping[str, Any]) -> str:
+    """One line under the table: what was run, by which rules, with what training."""
+    params = results["params"]
+    graphs = results["graphs"]
+    names = ", ".join(str(graph.get("name", "?")) for graph in graphs[:4])
+    names += ", ..." if len(graphs) > 4 else ""
+    starts = "/".join(sorted({str(len(g["starts"])) for g in graphs})) or str(params["starts"])
+    steps = "/".join(sorted({str(g["steps"]) for g in graphs}))
+    parts = [
+        f"{len(graphs)} graph(s) ({names})",
+        f"{starts} starts x {params['episodes']} episodes x T={steps} per scenario",
+        f"seed {params['seed']}",
+        f"protocol {params.get('protocol', 'free')}",
+        "no staying" if params.get("no_stay") else "staying allowed",
+        f"static placements {params.get('static_seed', 'per-episode')}",
+    ]
+    if params.get("train_steps"):
+        tested = params.get("train_episodes")
+        on = f"{tested} other episodes" if tested else "the tested episodes"
+        parts.append(f"learned agents: {params['train_steps']:,} MaskablePPO steps on {on}")
+    parts.append(f"TA read as {params.get('ta', 'time')}")
+    return "; ".join(parts) + "."
+
+
+def definitions_lines(results: Mapping[str, Any]) -> list[str]:
+    """SR, TA (the reading shown) and RCS, one line each; a saturated run says so."""
+    lines = [SR_LINE, TA_LINES[results["params"].get("ta", "time")], RCS_LINE]
+    if any(graph.get("saturated") for graph in results.get("graphs", [])):
+        lines.append(
+            "Saturated (see the warnings): on these graphs SR, TA and RCS cannot tell the agents "
+            "apart; use a larger graph, more objects or a shorter T."
+        )
+    return lines
+
+
 def csv_table(results: Mapping[str, Any]) -> str:
     """The table as CSV, one row per (agent, metric, scenario), with the paper's cell if any."""
     paper = paper_table()
@@ -90,8 +168,9 @@ def csv_table(results: Mapping[str, Any]) -> str:
             "paper_rcs",
         ]
     )
+    comparable = shows_paper_rows(results)
     for row in results["table"]:
-        policy = PAPER_POLICY_OF.get(row["agent"], "")
+        policy = PAPER_POLICY_OF.get(row["agent"], "") if comparable else ""
         printed = paper.get((policy, row["metric"], row["scenario"])) if policy else None
         writer.writerow(
             [
@@ -109,101 +188,21 @@ def csv_table(results: Mapping[str, Any]) -> str:
     return buffer.getvalue()
 
 
-def rcs_figure(results: Mapping[str, Any]) -> Figure:
-    """The paper's RCS figure: per agent, the RCS of SR and of TA for each scenario."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    cells = _cells(results)
-    columns = _columns(results)
-    if len(columns) == 2:  # one scenario: its average is the same bars again
-        columns = columns[:1]
-    agents = list(results["params"]["agents"])
-    figure = Figure(figsize=(max(6.0, 1.3 * len(agents) + 2), 6.5), layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(2, 1, sharex=True)
-    width = 0.8 / max(1, len(columns))
-    colours = ["#d95f02", "#7570b3", "#1b9e77", "#666666"]
-    for ax, metric in zip(axes, ("SR", "TA"), strict=True):
-        for j, scenario in enumerate(columns):
-            values = [cells.get((agent, metric, scenario), {}).get("rcs") for agent in agents]
-            xs = [i + (j - (len(columns) - 1) / 2) * width for i in range(len(agents))]
-            heights = [0.0 if v is None else v for v in values]
-            ax.bar(xs, heights, width, label=SCENARIO_TITLES[scenario], color=colours[j % 4])
-        ax.axhline(0.0, color="black", linewidth=0.8)
-        ax.set_ylabel(f"RCS of {metric} (%)")
-        ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0].get_legend_handles_labels()
-    figure.legend(handles, labels, ncols=len(columns), fontsize="small", loc="outside lower center")
-    axes[1].set_xticks(range(len(agents)), agents)
-    figure.suptitle("Relative change in success, static -> DOM (0 is best)")
-    return figure
-
-
-def csr_figure(results: Mapping[str, Any]) -> Figure:
-    """The paper's real-world figures on these runs: Cumulative Success Rate after each episode
-    and the mean Time-To-Find per episode, one line per agent, one column per scenario (pooled
-    over graphs and starts). Rising CSR and falling TTF mean an agent learns across episodes."""
-    from collections import defaultdict
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    agents = list(results["params"]["agents"])
-    scenarios = list(results["params"]["scenarios"])
-    pooled = {
-        (row["agent"], row["scenario"]): row["csr"]
-        for row in results["summary"]
-        if row["graph"] == "all"
-    }
-    ttf: dict[tuple[str, str, int], list[int]] = defaultdict(list)
-    for record in results["records"]:
-        if record["ttf"] is not None:
-            ttf[(record["agent"], record["scenario"], record["episode"])].append(record["ttf"])
-    figure = Figure(figsize=(3.2 * len(scenarios) + 1.5, 5.6), layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(2, len(scenarios), sharex=True, squeeze=False)
-    for column, scenario in enumerate(scenarios):
-        top, bottom = axes[0][column], axes[1][column]
-        for agent in agents:
-            csr = pooled.get((agent, scenario))
-            if not csr:
-                continue
-            episodes = list(range(1, len(csr) + 1))
-            (line,) = top.plot(episodes, csr, marker=".", label=agent)
-            means = [
-                sum(v) / len(v) if (v := ttf.get((agent, scenario, e))) else float("nan")
-                for e in episodes
-            ]
-            bottom.plot(episodes, means, marker=".", color=line.get_color())
-        top.set_title(SCENARIO_TITLES.get(scenario, scenario.capitalize()))
-        top.set_ylim(0, 105)
-        top.grid(alpha=0.3)
-        bottom.set_ylim(bottom=0)
-        bottom.grid(alpha=0.3)
-        bottom.set_xlabel("episode")
-    axes[0][0].set_ylabel("CSR (%)")
-    axes[1][0].set_ylabel("TTF (moves to the first object)")
-    axes[0][-1].legend(fontsize="small", loc="lower right")
-    figure.suptitle("Cumulative success rate and time to find, per episode")
-    return figure
-
-
-def _markdown_report(results: Mapping[str, Any]) -> str:
-    params = results["params"]
-    graphs = results["graphs"]
-    lines = [
-        "# Navigation results",
+def _markdown_report(results: Mapping[str, Any], paper_rows: bool | None = None) -> str:
+    compare = shows_paper_rows(results, paper_rows)
+    lines = ["# Navigation results", "", caption(results), ""]
+    lines += [markdown_table(results, compare_paper=compare)]
+    lines += [f"- {line}" for line in definitions_lines(results)]
+    if compare:
+        lines.append(
+            "- Rows 'paper ...' are the paper's Table of navigation results (its ten "
+            "Matterport3D scans)."
+        )
+    warnings = results.get("warnings", [])
+    if warnings:
+        lines += ["", "## Warnings", "", *(f"- {warning}" for warning in warnings)]
+    lines += [
         "",
-        f"{len(graphs)} graph(s), agents {', '.join(params['agents'])}; {params['starts']} starts "
-        f"x {params['episodes']} episodes x T={graphs[0]['steps'] if graphs else '?'} per "
-        f"scenario; seed {params['seed']}"
-        + (f"; PPO {params['train_steps']} steps" if params.get("train_steps") else "")
-        + ("; no staying" if params.get("no_stay") else "")
-        + ". SR and TA in %, RCS = (DOM - Static) / max(DOM, Static) x 100; rows 'paper ...' are"
-        " the paper's Table of navigation results.",
-        "",
-        markdown_table(results, compare_paper=True),
         "## The paper's inferences on these numbers",
         "",
         inferences_markdown(paper_inferences(results)),
@@ -212,13 +211,17 @@ def _markdown_report(results: Mapping[str, Any]) -> str:
 
 
 def write_report(
-    results: Mapping[str, Any], directory: Path, stem: str = "results"
+    results: Mapping[str, Any],
+    directory: Path,
+    stem: str = "results",
+    paper_rows: bool | None = None,
 ) -> dict[str, Path]:
     """Write ``<stem>.table.md``, ``<stem>.table.csv``, ``<stem>.rcs.png`` and ``<stem>.csr.png``
-    (atomically)."""
+    (atomically); ``paper_rows`` forces the paper's rows on or off (default: on the paper's
+    scans only)."""
     written: dict[str, Path] = {}
     for suffix, text in (
-        ("table.md", _markdown_report(results)),
+        ("table.md", _markdown_report(results, paper_rows)),
         ("table.csv", csv_table(results)),
     ):
         path = directory / f"{stem}.{suffix}"

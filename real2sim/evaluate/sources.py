@@ -37,6 +37,8 @@ class EvaluationSources:
     """The DOM files, in the order of ``inputs``."""
     revision: str | None = None
     """The scene-graph revision the DOMs were made from, when the workspace records it."""
+    names: list[str | None] = field(default_factory=list)
+    """Per group, the file name of its first DOM (how a graph without a name is called)."""
 
 
 def workspace_of(path: Path) -> workspaces.Workspace | None:
@@ -65,6 +67,20 @@ def _expand(argument: str) -> list[Path]:
             "none to use the workspace's DOMs."
         )
     return [path]
+
+
+def _group_names(
+    groups: Sequence[Mapping[str, Mapping[str, Any]]],
+    documents_read: Sequence[Mapping[str, Any]],
+    paths: Sequence[Path],
+) -> list[str | None]:
+    """The file name of each group's first DOM."""
+    names: list[str | None] = []
+    for group in groups:
+        first = next(iter(group.values()))
+        index = next((i for i, document in enumerate(documents_read) if document is first), None)
+        names.append(paths[index].name if index is not None else None)
+    return names
 
 
 def _graph_label(groups: Sequence[Mapping[str, Mapping[str, Any]]]) -> str:
@@ -112,6 +128,7 @@ def load_from_files(arguments: Sequence[str]) -> EvaluationSources:
         label=_graph_label(groups),
         paths=paths,
         revision=_revision_of(workspace, paths) if workspace is not None else None,
+        names=_group_names(groups, loaded, paths),
     )
 
 
@@ -165,6 +182,7 @@ def load_from_workspace(workspace: workspaces.Workspace) -> EvaluationSources:
         warnings=warnings,
         paths=[path for path, _ in chosen],
         revision=str(revision),
+        names=_group_names(groups, [d for _, d in chosen], [p for p, _ in chosen]),
     )
 
 

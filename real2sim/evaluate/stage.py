@@ -59,6 +59,7 @@ def default_output(sources: EvaluationSources, config: protocol.EvaluationConfig
             "agents": [protocol.agent_name(agent) for agent in config.agents],
             "params": [config.starts, config.episodes, config.seed, config.scenarios],
             "rules": [config.no_stay, config.train_steps, config.sample_policies],
+            "protocol": [config.protocol, config.static_seed, config.train_episodes, config.ta],
         }
     )
     return sources.workspace.results_dir / f"{sources.label}-{key[:8]}{RESULTS_SUFFIX}"
@@ -108,6 +109,8 @@ class EvaluateStage:
     target: Path
     log: Callable[[str], None] | None = None
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None
+    paper_rows: bool | None = None
+    """Show the paper's rows in the report: None on the paper's scans only."""
     name: str = "evaluate"
     folder: str = "results"
     up_to_date: str = "the results are up to date"
@@ -119,6 +122,7 @@ class EvaluateStage:
     ) -> dict[str, Any]:
         """What the results depend on besides the DOMs; every count is checked first."""
         protocol.plan(config, self.sources.groups)
+        rules = protocol.resolve_rules(config, self.sources.groups)
         learning = _uses_learning(config)
         return {
             "agents": [protocol.agent_name(agent) for agent in config.agents],
@@ -126,11 +130,17 @@ class EvaluateStage:
             "episodes": config.episodes,
             "seed": config.seed,
             "scenarios": list(config.scenarios) if config.scenarios is not None else None,
-            "no_stay": config.no_stay,
+            "no_stay": rules.no_stay,
             "trajectories": config.keep_trajectories,
             "learning": [config.train_steps, config.sample_policies, config.threads]
             if learning
             else None,
+            "protocol": rules.protocol,
+            "same_objects": rules.same_objects,
+            "static_seed": rules.static_seed,
+            "train_episodes": rules.train_episodes if learning else None,
+            "ta": config.ta,
+            "paper_rows": self.paper_rows,
         }
 
     def run(
@@ -147,11 +157,13 @@ class EvaluateStage:
             progress=progress,
             log=self.log,
             training_progress=self.training_progress,
+            names=self.sources.names,
         )
         results["warnings"] = [*self.sources.warnings, *results["warnings"]]
         self.results = results
         written = {"results": documents.write_document(protocol.for_storage(results), self.target)}
-        written.update(report.write_report(results, self.target.parent, report_stem(self.target)))
+        stem = report_stem(self.target)
+        written.update(report.write_report(results, self.target.parent, stem, self.paper_rows))
         params = results["params"]
         figures = {
             "agents": params["agents"],
@@ -170,6 +182,7 @@ def run(
     progress: Callable[[int, int], None] | None = None,
     log: Callable[[str], None] | None = None,
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
+    paper_rows: bool | None = None,
 ) -> EvaluationRun:
     """Evaluate, then write the results document and its report beside it (atomically); in a
     workspace through ``pipeline.run_stage`` (module docstring)."""
@@ -180,7 +193,7 @@ def run(
     if learning and config.policy_dir is None:
         config = replace(config, policy_dir=default_policy_dir(sources, target))
     policy_dir = config.policy_dir if learning else None
-    stage = EvaluateStage(sources, target, log, training_progress)
+    stage = EvaluateStage(sources, target, log, training_progress, paper_rows)
     workspace = sources.workspace
     if workspace is None:
         stage.params(config, {}, target.parent)

@@ -133,6 +133,11 @@ class DomView:
             table.append(tuple(dist))
         return tuple(table)
 
+    @cached_property
+    def diameter(self) -> int:
+        """The largest finite hop distance between two nodes (0 for a graph without edges)."""
+        return max((d for row in self.hops for d in row), default=0)
+
     def step_towards(self, v: int, target: int, no_stay: bool = False) -> int:
         """The successor of ``v`` on a shortest hop path to ``target`` (lowest index on ties)."""
         if v == target and not no_stay:
