@@ -148,14 +148,18 @@ def test_a_second_run_waits_and_says_for_whom(tmp_path: Path) -> None:
     assert written in {(workspace / e["file"]).resolve() for e in index_of(workspace)["doms"]}
 
 
-@pytest.mark.parametrize("command", ["domify", "build"])
+@pytest.mark.parametrize("command", ["domify", "build", "evaluate"])
 def test_no_wait_refuses_at_once_naming_the_writer(tmp_path: Path, command: str) -> None:
     workspace = built(tmp_path)
     index = (workspace / "workspace.json").read_bytes()
-    arguments = ["domify", "-s", "random"] if command == "domify" else ["build", "lab_photos"]
+    arguments = {
+        "domify": ["domify", "-s", "random", *FAST],
+        "build": ["build", "lab_photos", *FAST],
+        "evaluate": ["evaluate", "--agents", "random", "--starts", "1", "--episodes", "1"],
+    }[command]
     with Workspace(workspace).locked():
         began = time.monotonic()
-        process = start(*arguments, *FAST, cwd=tmp_path, REAL2SIM_NO_WAIT="1")
+        process = start(*arguments, cwd=tmp_path, REAL2SIM_NO_WAIT="1")
         code, _, err = finish(process)
         assert time.monotonic() - began < 30
     assert code == 1, err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -16,7 +17,7 @@ from real2sim.cli.output import (
     print_warnings,
     shown_path,
 )
-from real2sim.console import detail, info
+from real2sim.console import detail, info, warn
 
 _OUTPUT_HELP = (
     "Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, .csr.png) go "
@@ -191,7 +192,13 @@ def evaluate(
         agent_timeout=timeout,
     )
     sources = evaluation.load(doms or [], workspace)
-    with ImageProgress("agent episodes") as bar:
+    # Evaluate writes policies/ and results/ and the index: one writer per workspace.
+    lock = (
+        sources.workspace.locked(on_wait=warn)
+        if sources.workspace is not None
+        else contextlib.nullcontext()
+    )
+    with lock, ImageProgress("agent episodes") as bar:
         outcome = evaluation.run(
             config,
             sources,
