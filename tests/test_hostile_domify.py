@@ -160,6 +160,14 @@ try:
 finally:
     usage = resource.getrusage(resource.RUSAGE_SELF)
     cpu, peak = usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+    # ru_maxrss survives exec: a child forked from a big pytest process starts with its
+    # parent's peak. Linux's VmHWM belongs to this program's own memory, so prefer it.
+    try:
+        with open("/proc/self/status") as status:
+            hwm = [line for line in status if line.startswith("VmHWM:")]
+        peak = int(hwm[0].split()[1]) / 1024 if hwm else peak
+    except OSError:
+        pass
     print(f"measured {cpu:.2f} s {peak:.0f} MB", file=sys.stderr)
 """
 
