@@ -473,6 +473,13 @@ def big_capture(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[st
     return photos, expected
 
 
+def _interruptible() -> None:  # pragma: no cover - runs in the child before exec
+    # A test run started in the background (`cmd &`) has SIGINT ignored, and an ignored
+    # signal stays ignored across exec: Python would then never raise KeyboardInterrupt.
+    # The child gets the default disposition, as a program started from a terminal has.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_build(cwd: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [sys.executable, "-m", "real2sim", "build", "photos"],
@@ -480,6 +487,7 @@ def start_build(cwd: Path) -> subprocess.Popen[bytes]:
         env=subprocess_environment(),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
+        preexec_fn=_interruptible,
     )
 
 
@@ -537,15 +545,7 @@ def test_ctrl_c_during_build_says_so_and_the_rerun_finishes(
     process = start_build(tmp_path)
     try:
         wait_for(lambda: any(workspace.glob("images/*/*.jpg")), process, "first working copy")
-        # Under heavy load one SIGINT has been seen to go unanswered (noted on issue 12); a
-        # user presses Ctrl-C again, so does the test, at most three times, 2 s apart.
-        for _ in range(3):
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=2.0)
-                break
-            except subprocess.TimeoutExpired:
-                continue
+        process.send_signal(signal.SIGINT)
     finally:
         _, stderr = process.communicate(timeout=30)
     message = stderr.decode("utf-8", "replace")
