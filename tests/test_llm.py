@@ -529,3 +529,80 @@ def test_lgx_embed_and_its_tap_variant_run_the_protocol(
     again = _evaluate(["lgx-embed", "tap-lgx-embed"], small_doms)  # by name: the registry
     assert documents.dumps(first) == documents.dumps(again)
     assert {r["agent"] for r in first["records"]} == {"lgx-embed", "tap-lgx-embed"}
+
+
+# --------------------------------------------------------------------------- the command line
+
+
+def _cli(*arguments: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "real2sim", "evaluate", *arguments],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+@pytest.fixture
+def dom_files(small_doms: dict[str, Any], tmp_path: Path) -> list[str]:
+    paths = []
+    for scenario, document in small_doms.items():
+        path = tmp_path / f"{scenario}.dom.json"
+        documents.write_document(document, path)
+        paths.append(str(path))
+    return paths
+
+
+def test_evaluate_runs_llm_and_tap_llm_from_the_command_line_and_a_rerun_sends_nothing(
+    server: ChatServerDouble, dom_files: list[str], tmp_path: Path
+) -> None:
+    common = ["--agents", "random,llm,tap-llm", "--starts", "2", "--episodes", "2"]
+    endpoint = ["--llm-model", MODEL, "--llm-base-url", server.url, "--llm-cache", "cache"]
+    first = _cli(*dom_files, *common, *endpoint, "--trajectories", "-o", "a.json", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert "at most 80 requests" in first.stderr  # 2 agents x 40 decisions, said before
+    assert "answers fetched" in first.stderr
+    chats = len(server.chats)
+    assert chats > 0 and (tmp_path / "cache" / "answers.sqlite").is_file()
+    for name in ("llm", "tap-llm"):
+        assert (tmp_path / f"a.{name}.transcript.jsonl").is_file()
+    results = json.loads((tmp_path / "a.json").read_text(encoding="utf-8"))
+    assert results["params"]["agents"] == ["random", "llm", "tap-llm"]
+
+    second = _cli(*dom_files, *common, *endpoint, "--trajectories", "-o", "b.json", cwd=tmp_path)
+    assert second.returncode == 0, second.stderr
+    assert len(server.chats) == chats  # every answer from the cache
+    assert (tmp_path / "b.json").read_bytes() == (tmp_path / "a.json").read_bytes()
+    assert (tmp_path / "b.llm.transcript.jsonl").read_bytes() == (
+        tmp_path / "a.llm.transcript.jsonl"
+    ).read_bytes()
+
+
+def test_evaluate_refuses_llm_agents_without_a_model_or_over_the_call_limit(
+    server: ChatServerDouble, dom_files: list[str], tmp_path: Path
+) -> None:
+    missing = _cli(*dom_files, "--agents", "llm", "-o", "r.json", cwd=tmp_path)
+    assert missing.returncode != 0 and "--llm-model" in missing.stderr
+    assert "Traceback" not in missing.stderr and not (tmp_path / "r.json").exists()
+    limited = _cli(
+        *dom_files, "--agents", "llm", "--starts", "2", "--episodes", "2", "--llm-model", MODEL,
+        "--llm-base-url", server.url, "--llm-max-calls", "10", "-o", "r.json", cwd=tmp_path,
+    )  # fmt: skip
+    assert limited.returncode != 0
+    assert "--llm-max-calls 10: this run may need 40 requests" in limited.stderr
+    assert server.chats == [] and not (tmp_path / "r.json").exists()
+
+
+def test_an_endpoint_failing_mid_run_is_the_endpoint_error_not_the_agents(
+    server: ChatServerDouble, dom_files: list[str], tmp_path: Path
+) -> None:
+    server.faults = [401] * 50  # the start-up check (a GET) passes; every chat is refused
+    run = _cli(
+        *dom_files, "--agents", "llm", "--starts", "1", "--episodes", "1", "--llm-model", MODEL,
+        "--llm-base-url", server.url, "-o", "r.json", cwd=tmp_path,
+    )  # fmt: skip
+    assert run.returncode != 0 and "Traceback" not in run.stderr
+    assert "refused the key" in run.stderr and "OPENAI_API_KEY" in run.stderr
+    assert "agent 'llm' failed" not in run.stderr
+    assert not (tmp_path / "r.json").exists()

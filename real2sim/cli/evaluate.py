@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -18,6 +19,11 @@ from real2sim.cli.output import (
     shown_path,
 )
 from real2sim.console import detail, info, warn
+
+if TYPE_CHECKING:
+    from real2sim.evaluate.agents import Agent
+    from real2sim.evaluate.protocol import EvaluationConfig
+    from real2sim.evaluate.sources import EvaluationSources
 
 _OUTPUT_HELP = (
     "Results file; the table (.table.md, .table.csv) and the figures (.rcs.png, .csr.png) go "
@@ -145,8 +151,58 @@ def evaluate(
     ] = None,
     trajectories: Annotated[
         bool,
-        typer.Option("--trajectories", help="Store every trajectory and an aligned optimal one."),
+        typer.Option(
+            "--trajectories",
+            help="Store every trajectory and an aligned optimal one, and each LLM agent's "
+            "transcript (prompt, answer, move) beside the results.",
+        ),
     ] = False,
+    llm_model: Annotated[
+        str | None,
+        typer.Option(
+            "--llm-model",
+            metavar="NAME",
+            help="The model llm and tap-llm ask, as the endpoint names it (gpt-4o, llama3.2, "
+            "...); the key is $OPENAI_API_KEY.",
+            show_default=False,
+        ),
+    ] = None,
+    llm_base_url: Annotated[
+        str | None,
+        typer.Option(
+            "--llm-base-url",
+            metavar="URL",
+            help="An OpenAI-compatible endpoint, e.g. http://localhost:11434/v1 (Ollama) "
+            "\\[default: $OPENAI_BASE_URL, else OpenAI's].",
+            show_default=False,
+        ),
+    ] = None,
+    llm_max_calls: Annotated[
+        int | None,
+        typer.Option(
+            "--llm-max-calls",
+            metavar="N",
+            help="Refuse, before any episode, a run that may send more than N requests "
+            "(cached answers are free) \\[default: no limit].",
+            show_default=False,
+        ),
+    ] = None,
+    llm_cache: Annotated[
+        Path | None,
+        typer.Option(
+            "--llm-cache",
+            metavar="DIR",
+            help="Where every answer is cached, so a re-run sends nothing \\[default: the "
+            "workspace's llm-cache/, else llm-cache/ beside the results].",
+            show_default=False,
+        ),
+    ] = None,
+    llm_timeout: Annotated[
+        float, typer.Option("--llm-timeout", metavar="SECONDS", help="Seconds per request.")
+    ] = 60.0,
+    llm_concurrency: Annotated[
+        int, typer.Option("--llm-concurrency", help="Requests in flight at once.")
+    ] = 4,
     threads: Annotated[int, typer.Option("--threads", help="torch threads for the policies.")] = 1,
     agent_timeout: Annotated[
         float | None,
@@ -164,7 +220,6 @@ def evaluate(
     of the paper's Table of navigation results (static baseline + each transit scenario)."""
     from real2sim.console import ImageProgress
     from real2sim.evaluate import stage as evaluation
-    from real2sim.evaluate.agents import Agent
     from real2sim.evaluate.protocol import EvaluationConfig
     from real2sim.evaluate.user_agents import DEFAULT_AGENT_TIMEOUT, check_timeout, load_user_agent
 
@@ -192,22 +247,37 @@ def evaluate(
         agent_timeout=timeout,
     )
     sources = evaluation.load(doms or [], workspace)
+    endpoint = _Endpoint(
+        llm_model, llm_base_url, llm_max_calls, llm_cache, llm_timeout, llm_concurrency
+    )
+    config, llm_agents = _with_llm_agents(config, sources, output, endpoint)
     # Evaluate writes policies/ and results/ and the index: one writer per workspace.
     lock = (
         sources.workspace.locked(on_wait=warn)
         if sources.workspace is not None
         else contextlib.nullcontext()
     )
-    with lock, ImageProgress("agent episodes") as bar:
-        outcome = evaluation.run(
-            config,
-            sources,
-            output,
-            progress=bar,
-            log=detail,
-            training_progress=bar.stage,
-            paper_rows=paper_rows,
-        )
+    with lock:
+        if llm_agents:
+            from real2sim.evaluate import llm
+
+            for line in llm.prepare(llm_agents, config, sources.groups):
+                info(line)
+        with ImageProgress("agent episodes") as bar:
+            outcome = evaluation.run(
+                config,
+                sources,
+                output,
+                progress=bar,
+                log=detail,
+                training_progress=bar.stage,
+                paper_rows=paper_rows,
+            )
+    if llm_agents:
+        from real2sim.evaluate import llm
+
+        for line in llm.finish(llm_agents):
+            info(line)
     print_warnings([*outcome.warnings, *outcome.results["warnings"]])
     navigation_table(outcome.results, paper_rows)
     if outcome.status == "unchanged":
@@ -222,3 +292,47 @@ def evaluate(
         evaluation_summary(outcome)
     if as_json:
         print_evaluation_json(sources.workspace.root if sources.workspace else None, outcome)
+
+
+@dataclass(frozen=True)
+class _Endpoint:
+    """The ``--llm-*`` options as given."""
+
+    model: str | None
+    base_url: str | None
+    max_calls: int | None
+    cache: Path | None
+    timeout: float
+    concurrency: int
+
+
+def _with_llm_agents(
+    config: EvaluationConfig, sources: EvaluationSources, output: Path | None, given: _Endpoint
+) -> tuple[EvaluationConfig, list[Agent]]:
+    """``config`` with ``llm`` and ``tap-llm`` built on the endpoint (sharing one client,
+    cache and call budget), and those agents; the config unchanged when none is asked for."""
+    from real2sim.evaluate import llm
+    from real2sim.evaluate import stage as evaluation
+
+    wanted = [a for a in config.agents if isinstance(a, str) and a in llm.ENDPOINT_AGENTS]
+    if not wanted:
+        return config, []
+    # The transcripts go beside the results, so the results' path is needed before the run.
+    target = output if output is not None else evaluation.default_output(sources, config)
+    root = sources.workspace.root if sources.workspace is not None else None
+    options = llm.LlmOptions(
+        endpoint=llm.EndpointConfig(
+            model=given.model or "",
+            base_url=given.base_url,
+            timeout=given.timeout,
+            concurrency=given.concurrency,
+            max_calls=given.max_calls,
+        )
+        if given.model is not None
+        else None,
+        cache_dir=given.cache or llm.default_cache_dir(root, target),
+        results=target if config.keep_trajectories else None,
+    )
+    built = iter(llm.make_agents(wanted, options, config.seed))
+    agents = tuple(next(built) if a in wanted else a for a in config.agents)
+    return replace(config, agents=agents), [a for a in agents if not isinstance(a, str)]

@@ -67,9 +67,11 @@ PAPER_POLICY_OF: dict[str, str] = {
     "oracle": "Oracle",
     "ppo": "RL",
     "tap-ppo": "TAP-RL",
+    "llm": "LLM",
+    "tap-llm": "TAP-LLM",
 }
 """Our agent -> the paper's row it reproduces (``tap`` is a heuristic the paper does not have;
-the paper's LLM agents are not reproduced: no LLM here)."""
+``lgx-embed`` stands in for LLM offline but is not the paper's agent, so it has no row)."""
 
 RCS_CELLS_NOT_REPRODUCED: dict[tuple[str, str, str], str] = {
     ("Random", "TA", "random"): (

@@ -23,7 +23,7 @@ import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
-from real2sim.errors import AgentError, InputError
+from real2sim.errors import AgentError, InputError, Real2SimError
 from real2sim.evaluate.agents import Agent, Observation
 from real2sim.strict_json import cut
 
@@ -135,6 +135,8 @@ class GuardedAgent(Agent):
             try:
                 return function(*arguments)
             except (Exception, SystemExit) as problem:
+                if self._reports_its_own(problem):
+                    raise
                 raise self._failed(where, problem) from problem
         if self._worker is None:
             self._worker = _Worker(self.name)
@@ -149,9 +151,16 @@ class GuardedAgent(Agent):
                 "--agent-timeout SECONDS (0: no limit)."
             )
             raise self._failure
-        if isinstance(value, KeyboardInterrupt):
+        if isinstance(value, KeyboardInterrupt) or self._reports_its_own(value):
             raise value
         raise self._failed(where, value) from value
+
+    def _reports_its_own(self, problem: BaseException) -> bool:
+        """A built-in agent that says what went wrong itself (e.g. the LLM agents' endpoint
+        errors, which name the URL and what to do): its real2sim error passes unchanged."""
+        return isinstance(problem, Real2SimError) and bool(
+            getattr(self.agent, "reports_own_errors", False)
+        )
 
     def _failed(self, where: str, problem: BaseException) -> AgentError:
         name = cut(self.name, 60)
