@@ -93,6 +93,7 @@ CURRENT_VERSIONS: dict[str, int] = {
     "tag-cache": 1,
     "poses-state": 1,
     "policy": 1,
+    "evaluate-block": 1,
     # The user's decisions, kept in the workspace.
     "room-choices": 1,
 }
