@@ -11,9 +11,9 @@ nox.options.default_venv_backend = "venv"
 @nox.session
 def tests(session: nox.Session) -> None:
     """The test suite: real model, real photos, real pycolmap (../shared beside the repo)."""
-    # The optional extras too (the LLM agents, lgx-embed, Ray), so their tests run here
+    # The optional extras too (the LLM agents, lgx-embed, Ray, MP4), so their tests run here
     # instead of skipping.
-    session.install("-e", ".[test,llm,embed,ray]")
+    session.install("-e", ".[test,llm,embed,ray,mp4]")
     session.run("pytest", *session.posargs)
 
 
