@@ -181,8 +181,9 @@ def bench_render(capture: dict[str, Any], tmp: Path) -> None:
     from real2sim import domify, render
 
     workspace = capture["workspace"]
+    # The bottle only: the office shows no mug (its one "cup" is a bin cut by the frame).
     habits = {name: {"rooms": [], "nodes": ["desk_front", "desk_corner", "desk_side"],
-                     "places": [], "label": name} for name in OBJECTS}  # fmt: skip
+                     "places": [], "label": name} for name in ("bottle",)}  # fmt: skip
     config = domify.DomifyConfig(scenario="random", habits=habits, steps=30, episodes=1)
     from real2sim import build
 
@@ -200,7 +201,7 @@ def bench_render(capture: dict[str, Any], tmp: Path) -> None:
     render.render(render.RenderConfig(output=tmp / "node.gif", node="desk_front", animate=True),
                   dom, workspace)  # fmt: skip
     gif = time.perf_counter() - start
-    print("\nrender (office, desk_front, the mug and the bottle)")
+    print("\nrender (office, desk_front, the bottle)")
     print(f"  one view: {timings['cold']:.2f} s cold (composites made), "
           f"{timings['warm']:.2f} s warm (from the cache)")  # fmt: skip
     print(f"  GIF of T=30 (warm): {gif:.2f} s, {(tmp / 'node.gif').stat().st_size // 1024} KiB")

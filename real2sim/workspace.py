@@ -228,6 +228,18 @@ class Workspace:
             with self._editing() as index:
                 index["head"] = revision.id
 
+    def descends_from(self, revision: Revision, ancestor: Revision) -> bool:
+        """Whether ``revision`` is ``ancestor`` or was made on top of it (parent by parent)."""
+        by_id = {entry.id: entry for entry in self.revisions()}
+        current: Revision | None = revision
+        seen: set[str] = set()
+        while current is not None and current.id not in seen:  # (a damaged index may loop)
+            if current.id == ancestor.id:
+                return True
+            seen.add(current.id)
+            current = by_id.get(current.parent) if current.parent is not None else None
+        return False
+
     def find_revision(self, stage: str, key: str) -> Revision | None:
         """The newest revision that ``stage`` wrote with exactly ``key``, if its file is intact."""
         for revision in reversed(self.revisions()):

@@ -1,11 +1,12 @@
 """Compositing: real cutouts from the real TUM office frames, pasted, then found by the real model.
 
 The frames are ingested into four nodes, placed by pycolmap (the points the support planes are
-fitted to) and tagged once for the module with the int8 TFLite YOLO model. A mug (COCO "cup":
-the orange bin the model calls a cup at 0.65, cut by the frame's edge) and a bottle are cut out
+fitted to) and tagged once for the module with the int8 TFLite YOLO model. A bottle is cut out
 of the frames' own detections and pasted into the other frames, on a detected table or the
 fitted desk plane; the same model must find the pasted object at its recorded box, and still
-find what the frames showed before.
+find what the frames showed before. The frames' only confident "cup" is an orange waste bin cut
+by the frame's edge: it is refused as a mug's picture, and the tests that need a mug give the
+bin's own RGBA cutout (a test file, not a mug) as --cutout.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ SPLIT = {
     "desk_2": range(9, 13),
     "desk_3": range(13, 17),
 }
-OBJECTS = {"mug": "cup", "bottle": "bottle"}
+OBJECTS = {"bottle": "bottle"}
 PER_NODE = 5  # 4 nodes x 5 = 20 composites per object
 MIN_RATE = {"bottle": 0.6}
 
@@ -291,11 +292,11 @@ def test_views_without_support_are_skipped_and_counted(
 def test_without_support_nothing_is_pasted_unless_anywhere(
     office: dict[str, Any], tmp_path: Path
 ) -> None:
-    # No detected support class and no poses: no view shows anything the mug can rest on.
+    # No detected support class and no poses: no view shows anything the bottle can rest on.
     with pytest.raises(InputError, match=r"of \d+ view\(s\) tried, \d+ show nothing.*--anywhere"):
-        run(office, tmp_path / "none", object="mug", supports=(), planes=False, per_node=1)
+        run(office, tmp_path / "none", object="bottle", supports=(), planes=False, per_node=1)
     assert not (tmp_path / "none" / "composites.json").exists()
-    anywhere = run(office, tmp_path / "any", object="mug", supports=(), planes=False,
+    anywhere = run(office, tmp_path / "any", object="bottle", supports=(), planes=False,
                    anywhere=True, per_node=1)  # fmt: skip
     for record in anywhere.composites["composites"]:
         assert record["placement"]["support"] is None
@@ -307,15 +308,15 @@ def test_an_object_goes_on_the_table_when_one_is_seen(
     office: dict[str, Any], tmp_path: Path
 ) -> None:
     # desk_0's second frame is the only one where the model sees the desk ("dining table").
-    result = run(office, tmp_path / "on", object="mug", nodes=("desk_0",), planes=False,
+    result = run(office, tmp_path / "on", object="bottle", nodes=("desk_0",), planes=False,
                  anywhere=True)  # fmt: skip
     on_table = [r for r in result.composites["composites"] if r["placement"]["support"]]
     assert on_table and all(r["placement"]["support"]["class"] == "dining table" for r in on_table)
     assert all(r["placement"]["size_from"] == "support" for r in on_table)
-    # Support-relative size: the mug's 0.11 m against the table's 1.4 m.
+    # Support-relative size: the bottle's 0.25 m against the table's 1.4 m.
     for r in on_table:
         sx1, _, sx2, _ = r["placement"]["support"]["box"]
-        expected = composite.OBJECT_SIZES["mug"] / 1.4 * (sx2 - sx1)
+        expected = composite.OBJECT_SIZES["bottle"] / 1.4 * (sx2 - sx1)
         assert 0.75 * expected <= r["placement"]["size"] <= 1.15 * expected
 
 
@@ -327,7 +328,7 @@ def test_sizes_on_a_plane_come_from_its_depth(made: dict[str, composite.Composit
         if r["placement"]["support"]["kind"] == "plane"
     ]
     assert on_plane
-    scale = made["mug"].composites["scale"]
+    scale = made["bottle"].composites["scale"]
     assert scale["from"] == "detections" and scale["up_from"] == "dominant plane"
     for r in on_plane:
         placement = r["placement"]
@@ -392,9 +393,9 @@ def test_labels_load_in_ultralytics(
 
     # check_det_dataset ends by fetching a font for plots; nothing is downloaded in tests.
     monkeypatch.setattr(data_utils, "check_font", lambda *args, **kwargs: None)
-    result = made["mug"]
+    result = made["bottle"]
     data = data_utils.check_det_dataset(str(result.output_dir / "data.yaml"), autodownload=False)
-    assert data["names"] == {0: "mug"} and data["nc"] == 1
+    assert data["names"] == {0: "bottle"} and data["nc"] == 1
     records = {r["image"]: r for r in result.composites["composites"]}
     seen = 0
     for split in ("train", "val"):
@@ -431,7 +432,7 @@ def test_coco_json(made: dict[str, composite.CompositeResult]) -> None:
 def test_the_composites_are_views_of_their_nodes(
     office: dict[str, Any], made: dict[str, composite.CompositeResult], tmp_path: Path
 ) -> None:
-    result = made["mug"]
+    result = made["bottle"]
     documents.validate_document(result.graph_document)
     documents.validate_document(result.composites)
     documents.read_document(result.output_dir / "composites.json", expected=composite.KIND)
@@ -449,12 +450,15 @@ def test_the_composites_are_views_of_their_nodes(
             record = records[entry["sha256"]]
             assert (record["node"], entry["object"], entry["box"]) == (
                 node["id"],
-                "mug",
+                "bottle",
                 record["box"],
             )
     # Compositing the same object again replaces its views; another object's stay.
+    rgba, _, _ = bin_cutout(office, tmp_path / "cutouts")
     again = composite.run(
-        composite.CompositeConfig(object="mug", per_node=1, resolution="working", anywhere=True),
+        composite.CompositeConfig(
+            object="mug", cutout=rgba, per_node=1, resolution="working", anywhere=True
+        ),
         made["bottle"].graph_document,
         office["detections"],
         office["images"],
@@ -480,7 +484,7 @@ def test_same_seed_same_bytes(office: dict[str, Any], tmp_path: Path) -> None:
             if p.is_file()
         }
 
-    options = {"object": "mug", "per_node": 2, "nodes": ("desk_1", "desk_2"), "seed": 7}
+    options = {"object": "bottle", "per_node": 2, "nodes": ("desk_1", "desk_2"), "seed": 7}
     first = run(office, tmp_path / "a", **options)
     made_first = files(tmp_path / "a")
     shutil.rmtree(tmp_path / "a")
@@ -502,7 +506,7 @@ from real2sim import composite, documents
 documents.CURRENT_VERSIONS.setdefault(composite.KIND, 1)
 tmp = Path({str(tmp_path)!r})
 composite.run(
-    composite.CompositeConfig(object="mug", per_node=2, nodes=("desk_1", "desk_2"), seed=7),
+    composite.CompositeConfig(object="bottle", per_node=2, nodes=("desk_1", "desk_2"), seed=7),
     json.loads((tmp / "graph.json").read_text()),
     json.loads((tmp / "detections.json").read_text()),
     Path({str(office["images"])!r}),
@@ -532,7 +536,7 @@ def test_working_copies_when_asked(office: dict[str, Any], tum_dir: Path, tmp_pa
     for resolution, size in (("working", (320, 240)), ("original", (640, 480))):
         result = composite.run(
             composite.CompositeConfig(
-                object="mug", per_node=1, resolution=resolution, anywhere=True
+                object="bottle", per_node=1, resolution=resolution, anywhere=True
             ),
             small["graph"],
             office["detections"],
@@ -732,6 +736,30 @@ def test_a_capture_cutout_needs_a_confident_detection(
     assert min(c["confidence"] for c in lowered.composites["cutouts"]) >= 0.3
 
 
+def test_a_cut_off_detection_is_never_the_object_s_picture(
+    office: dict[str, Any], tmp_path: Path
+) -> None:
+    # The frames' only confident "cup" is the orange bin, its box cut by the frame's bottom
+    # edge: a cut-off object (and no mug). It is refused, and the error says why and gives the
+    # three ways to give a picture. The other sources still work.
+    cups = [
+        (d["confidence"], r["path"])
+        for r in office["detections"]["images"]
+        for d in r["detections"]
+        if d["class"] == "cup" and d["confidence"] >= 0.5
+    ]
+    assert cups, "the frames' bin is no longer detected as a cup"
+    with pytest.raises(InputError) as refused:
+        run(office, tmp_path / "mug", object="mug", per_node=1)
+    message = str(refused.value)
+    assert f"(best {max(cups)[0]:.2f}) all touch the frame's edge" in message
+    assert "--cutout PATH" in message and "(2) PNG files in" in message
+    assert "cut-off object" in message and not (tmp_path / "mug").exists()
+    rgba, _, _ = bin_cutout(office, tmp_path / "cutouts")
+    given = run(office, tmp_path / "given", object="mug", per_node=1, cutout=rgba)
+    assert {c["kind"] for c in given.composites["cutouts"]} == {"cutout"}
+
+
 def small_cutout(office: dict[str, Any], folder: Path, height: int) -> Path:
     """The bin's RGBA cutout scaled to ``height`` pixels."""
     rgba, _, _ = bin_cutout(office, folder)
@@ -806,9 +834,10 @@ def test_objects_go_only_where_the_dom_or_their_rooms_put_them(
     assert "Office" in rooms.values(), rooms
     with pytest.raises(InputError, match=r"the toothbrush lives in .*Bathroom.*--nodes"):
         run(office, tmp_path / "brush", object="toothbrush", per_node=1)
+    rgba, _, _ = bin_cutout(office, tmp_path / "cutouts")  # the capture has no mug
     dom = {"objects": [{"name": "mug"}], "episodes": [{"paths": {"mug": ["desk_2", "desk_0"]}}]}
     result = composite.run(
-        composite.CompositeConfig(object="mug", per_node=1),
+        composite.CompositeConfig(object="mug", cutout=rgba, per_node=1),
         office["graph"],
         office["detections"],
         office["images"],
@@ -821,7 +850,7 @@ def test_objects_go_only_where_the_dom_or_their_rooms_put_them(
     assert result.composites["nodes"]["from"] == "dom"
     assert {r["node"] for r in result.composites["composites"]} <= {"desk_0", "desk_2"}
     office_nodes = sorted(n for n, room in rooms.items() if room == "Office")
-    by_rooms = run(office, tmp_path / "rooms", object="mug", per_node=1)
+    by_rooms = run(office, tmp_path / "rooms", object="mug", cutout=rgba, per_node=1)
     assert by_rooms.composites["nodes"] == {
         "chosen": office_nodes,
         "from": "rooms",
@@ -858,9 +887,20 @@ def test_bad_option_values_on_the_command_line(tmp_path: Path) -> None:
         assert done.returncode == 1 and "Traceback" not in done.stderr
         line = " ".join(done.stderr.split())
         assert message in line and len(line) < 600, line
-    # The lab's toothbrush lives in the bathroom: only that node gets composites.
+    # The lab's toothbrush lives in the bathroom: only that node gets composites. The lab is
+    # untagged here: no support is known, so its views are skipped unless --anywhere.
     done = subprocess.run(
-        [*command, "composite", "--object", "toothbrush", "--json"],
+        [*command, "composite", "--object", "toothbrush"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=environment,
+    )
+    line = " ".join(done.stderr.split())
+    assert done.returncode == 1 and "bathroom: 2 no support" in line and "--anywhere" in line
+    done = subprocess.run(
+        [*command, "composite", "--object", "toothbrush", "--anywhere", "--json"],
         cwd=tmp_path,
         capture_output=True,
         text=True,

@@ -70,7 +70,8 @@ def _every_stage(workspace: Workspace, photos: Path, model: Path) -> list[pipeli
     steps.append(build.tag_revision(workspace, revision, tag.TagConfig(model=str(model))))
     revision = steps[-1].revision
     assert revision is not None and revision.stage == "tag"
-    config = composite.CompositeConfig(object="cup", per_node=1)
+    # The capture's only confident cup is a bin cut off by the frame: refused as a picture.
+    config = composite.CompositeConfig(object="bottle", per_node=1)
     steps.append(build.composite_object(workspace, revision, config))
     revision = steps[-1].revision
     assert revision is not None and revision.stage == "composite", steps[-1].report

@@ -2,8 +2,10 @@
 
 The bundled example (the TUM office frames in three nodes) is built once for the module with
 pycolmap poses and the int8 TFLite YOLO model, then domified with a habits file that puts a mug
-and a bottle (both cut from the capture's own detections) at its nodes. Renders run through the
-library and as real ``python -m real2sim`` subprocesses.
+and a bottle at its nodes. The bottle is cut from the capture's own detections; the capture's
+only "cup" is an orange bin cut by the frame's edge, which composite refuses, so the "mug" is
+that bin's own RGBA cutout put in the workspace's objects/mug/ (a test picture, not a mug).
+Renders run through the library and as real ``python -m real2sim`` subprocesses.
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ def office(yolo_model: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[s
     root = tmp_path_factory.mktemp("render")
     shutil.copytree(EXAMPLE, root / "office")
     real2sim("build", "office", "--poses", "--model", yolo_model, "--episodes", "2", cwd=root)
+    workspace = Workspace(root / "office" / ".real2sim")
+    bin_asset(workspace, workspace.root / "objects" / "mug" / "bin.png")
     (root / "habits.yaml").write_text(HABITS, encoding="utf-8")
     dom = root / "mug-bottle.dom.json"
     real2sim(
@@ -68,13 +72,33 @@ def office(yolo_model: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[s
         dom,
         cwd=root,
     )
-    workspace = Workspace(root / "office" / ".real2sim")
     return {
         "root": root,
         "dom": dom,
         "workspace": workspace,
         "document": json.loads(dom.read_text()),
     }
+
+
+def bin_asset(workspace: Workspace, path: Path) -> None:
+    """The capture's most confident "cup" (the orange bin) as an RGBA PNG at ``path``."""
+    head = workspace.head()
+    assert head is not None
+    detections = workspace.output_in_chain(head, "detections")
+    assert detections is not None
+    records = documents.read_document(detections)["images"]
+    _, view, box = max(
+        (d["confidence"], r["path"], d["box"])
+        for r in records
+        for d in r["detections"]
+        if d["class"] == "cup"
+    )
+    pixels = cv2.imread(str(EXAMPLE / view))
+    x1, y1, x2, y2 = (round(v) for v in box)
+    x2, y2 = min(x2, pixels.shape[1] - 1), min(y2, pixels.shape[0] - 1)
+    mask = composite.grabcut(pixels, (x1, y1, x2 - x1, y2 - y1), core=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), np.dstack([pixels, mask])[y1:y2, x1:x2])
 
 
 def draw(office: dict[str, Any], output: Path, **options: Any) -> render.RenderResult:

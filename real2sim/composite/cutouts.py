@@ -80,17 +80,26 @@ def find_cutouts(
 
 
 def missing_cutout(
-    name: str, classes: Sequence[str], assets_dir: Path | None, low: tuple[float, float] | None
-) -> InputError:
+    name: str, classes: Sequence[str], assets_dir: Path | None, low: tuple[float, float] | None,
+    cut_off: float | None = None,
+) -> InputError:  # fmt: skip
     """The error for an object no source has a picture of: the three ways to give one.
     ``low`` is (the best confidence refused, the threshold) when the capture's detections
-    were refused for their confidence."""
+    were refused for their confidence; ``cut_off`` the best confidence of those refused for
+    touching the frame's edge."""
     folder = (Path(assets_dir) / name) if assets_dir is not None else Path("objects") / name
     # Whether the detector knows the class is not known here (the tags do not list the
     # model's classes): name the classes looked for and let the user judge.
     known = name in OBJECT_CLASSES
     looked_for = "/".join(OBJECT_CLASSES.get(name) or classes)
-    if low is not None:
+    if cut_off is not None:
+        capture = (
+            f"(3) photograph it in place: the capture's confident detections of {looked_for} "
+            f"(best {cut_off:.2f}) all touch the frame's edge, so they hold a cut-off object "
+            "(or something else); add photos that show the whole of it and run 'real2sim tag' "
+            "again"
+        )
+    elif low is not None:
         capture = (
             f"(3) photograph it in place: the capture's best detection of {looked_for} has "
             f"confidence {low[0]:.2f}, under --min-source-conf {low[1]:g}, so it may be "
@@ -200,38 +209,39 @@ def _capture_cutouts(
     warnings: list[str],
 ) -> list[Cutout]:
     """Up to CAPTURE_CUTOUTS cutouts of the object from the capture's own detections of its
-    classes (see :func:`_source_candidates`); objects cut by the frame's edge only when no
-    whole one can be segmented."""
+    classes (see :func:`_source_candidates`); never of a box cut by the frame's edge."""
     wanted = {class_name(c) for c in classes}
     candidates = _source_candidates(wanted, all_views, config.min_source_conf)
     cutouts: list[Cutout] = []
     refused = 0
-    for whole in (True, False):
-        for candidate in (c for c in candidates if c.whole == whole):
-            if len(cutouts) >= CAPTURE_CUTOUTS:
-                break
-            pixels = load_view(candidate.view, config, images_dir, photos_dir, warnings)
-            if pixels is None:
-                continue
-            made = _cut_detection(candidate, pixels)
-            if made is None:
-                refused += 1
-            else:
-                cutouts.append(made)
-        if cutouts:
-            if not whole:
-                warnings.append(
-                    f"every usable detection of {'/'.join(sorted(wanted))} in the capture "
-                    "touches the frame's edge, so the cutout may be a cut-off object. Pass "
-                    "--cutout PATH, or put PNGs in the asset folder, for a better one."
-                )
+    # A box cut by the frame's edge holds a cut-off object (the office's "cup" is the bottom
+    # of an orange waste bin): never a picture of the whole object.
+    for candidate in (c for c in candidates if c.whole):
+        if len(cutouts) >= CAPTURE_CUTOUTS:
             break
+        pixels = load_view(candidate.view, config, images_dir, photos_dir, warnings)
+        if pixels is None:
+            continue
+        made = _cut_detection(candidate, pixels)
+        if made is None:
+            refused += 1
+        else:
+            cutouts.append(made)
     if refused:
         warnings.append(
             f"{refused} detection(s) of {'/'.join(sorted(wanted))} were not used as cutouts: "
             "GrabCut could not separate the object from what is around it."
         )
     return cutouts
+
+
+def best_cut_off(
+    classes: Sequence[str], all_views: Mapping[str, list[View]], threshold: float
+) -> float | None:
+    """The best confidence among the capture's usable detections of ``classes`` that touch
+    the frame's edge (None when there is none): what the error says when those were all."""
+    found = _source_candidates({class_name(c) for c in classes}, all_views, threshold)
+    return max((c.confidence for c in found if not c.whole), default=None)
 
 
 def best_refused_confidence(

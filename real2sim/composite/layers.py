@@ -3,7 +3,7 @@ noise, feathered edge, contact shadow), and how a layer is put onto a picture.""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -34,12 +34,14 @@ from real2sim.composite.placement import (
     detection_record,
     object_size,
     obstacles,
+    off_support_plane,
     place_on_box,
     place_on_plane,
     real_size,
     support_depth,
+    support_depths,
 )
-from real2sim.composite.planes import fit_view_plane
+from real2sim.composite.planes import fit_view_plane, level_plane
 from real2sim.composite.scene import Scene
 from real2sim.composite.transform import transform
 from real2sim.composite.views import View
@@ -209,18 +211,38 @@ def _place_on_box(
             setting.config, setting.name, cutout, view, detection, shape[1], setting.poses, rng
         )
     size = min(size, round(_LARGEST_SHARE * max(shape)))
+    refused = _plane_test(view, setting, detection, shape)
     for shrink in (1.0, 0.8):
         side = max(MIN_OBJECT_PIXELS, round(size * shrink))
         picture = pictures(side)
         if picture is None:
             return None
-        box = place_on_box(picture, view, support, shape, blocked, rng)
+        box = place_on_box(picture, view, support, shape, blocked, rng, refused)
         if box is not None:
             record = None if detection is None else detection_record(detection, view, shape)
             ppm_value = None if ppm is None else round(ppm, 3)
             placement = Placement(box, record, size_from, ppm_value, side, distance)
             return placement, picture, side / pictures.longest
     return None
+
+
+def _plane_test(
+    view: View, setting: Setting, detection: Mapping[str, Any] | None, shape: tuple[int, int]
+) -> Callable[[Box], bool] | None:
+    """With poses and a plane in the view: whether a box on the detected support is off the
+    plane that is the support's top (see placement.off_support_plane); else None."""
+    plane, camera = _view_plane(view, setting)
+    if plane is None and camera is not None and setting.scene is not None:
+        plane = level_plane(setting.scene, view.path)
+    if plane is None or camera is None or detection is None:
+        return None
+    scale = shape[1] / camera.width
+    sx, sy = shape[1] / view.width, shape[0] / view.height
+    x1, y1, x2, y2 = (float(v) for v in detection["box"])
+    depths = support_depths(camera, scale, (x1 * sx, y1 * sy, x2 * sx, y2 * sy))
+    if depths is None:
+        return None
+    return lambda box: off_support_plane(box, plane, camera, scale, depths)
 
 
 def _support_distance(

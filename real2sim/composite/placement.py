@@ -209,10 +209,12 @@ def _band(
 def place_on_box(
     transformed: np.ndarray, view: View, support: Support, canvas_shape: tuple[int, int],
     blocked: Sequence[Sequence[float]], rng: np.random.Generator,
+    refused: Callable[[Box], bool] | None = None,
 ) -> Box | None:  # fmt: skip
     """A position for the transformed cutout with its base in the support's surface band and
     its whole width inside the support's inset box (or, on the lower part, the band
-    LOWER_PART of the image), inside the image and clear of ``blocked``."""
+    LOWER_PART of the image), inside the image, clear of ``blocked`` and not ``refused``
+    (off the plane that is the support's top: see :func:`off_support_plane`)."""
     height, width = canvas_shape
     obj_h, obj_w = transformed.shape[:2]
     if support.detection is not None:
@@ -233,7 +235,8 @@ def place_on_box(
         x = math.ceil(rng.uniform(x_range[0], x_range[1] + 1e-9))
         base = math.floor(rng.uniform(base_range[0], base_range[1] + 1e-9))
         box = (x, base - obj_h, x + obj_w, base)
-        if x <= x_range[1] and _inside(box, canvas_shape) and _free(box, blocked):
+        placed = x <= x_range[1] and _inside(box, canvas_shape) and _free(box, blocked)
+        if placed and (refused is None or not refused(box)):
             return box
     return None
 
@@ -294,13 +297,73 @@ def _stands_on_plane(box: Box, plane: Plane, camera: ViewCamera, scale: float) -
     """Whether the base of ``box`` (its bottom row at both ends and the middle) is on the
     plane's surface: near the points seen on it, not past its edge, and not hidden there by
     something nearer the camera (the front of a cabinet below a desk's edge)."""
+    points = _base_on_surface(box, plane, camera, scale)
+    return points is not None and not _hidden_from(box, points, plane, camera, scale)
+
+
+def off_support_plane(
+    box: Box, plane: Plane, camera: ViewCamera, scale: float, depths: tuple[float, float]
+) -> bool:
+    """For an object on a detected support in a view with a plane: whether it is refused
+    because the plane is the support's top (the ray through its base meets the plane within
+    ``depths``, the middle 80% of the depths of the points seen in the support's box: see
+    :func:`support_depths`) and the base is not on the plane's surface or stands behind
+    something nearer the camera. A YOLO table box holds whatever stands on the table (a
+    partition, its top edge in the box's surface band). A plane that is not the support's (the
+    floor under a table) is not judged."""
+    import numpy as np
+
+    x1, _, x2, y2 = box
+    hit = plane.hit(camera, np.array([[(x1 + x2) / 2, y2 - 0.5]], float), scale)
+    if np.isnan(hit).any():
+        return False
+    hit_depth = float((hit[0] - camera.centre) @ camera.rotation[2])
+    inside = depths[0] <= hit_depth <= depths[1]
+    return inside and not _stands_on_plane(box, plane, camera, scale)
+
+
+def support_depths(
+    camera: ViewCamera, scale: float, support_box: Sequence[float]
+) -> tuple[float, float] | None:
+    """The 10% and 90% quantiles of the depths of the points seen in ``support_box`` (pixels
+    of a picture ``scale`` times the camera's width); None with fewer than 3."""
+    import numpy as np
+
+    seen, depth = camera.project(camera.points, scale)
+    sx1, sy1, sx2, sy2 = support_box
+    inside = (seen[:, 0] >= sx1) & (seen[:, 0] <= sx2) & (seen[:, 1] >= sy1) & (seen[:, 1] <= sy2)
+    inside &= depth > 0
+    if int(inside.sum()) < 3:
+        return None
+    low, high = np.quantile(depth[inside], (0.1, 0.9))
+    return float(low), float(high)
+
+
+def _base_on_surface(
+    box: Box, plane: Plane, camera: ViewCamera, scale: float
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The base pixels of ``box`` (both ends and the middle of its bottom row) and where
+    they meet the plane, when all three are on its surface; else None."""
     import numpy as np
 
     x1, _, x2, y2 = box
     pixels = np.array([[x1 + share * (x2 - x1), y2 - 0.5] for share in _FOOTPRINT], float)
     points = plane.hit(camera, pixels, scale)
     if np.isnan(points).any() or not bool(plane.on_surface(points).all()):
-        return False
+        return None
+    return pixels, points
+
+
+def _hidden_from(
+    box: Box, base: tuple[np.ndarray, np.ndarray], plane: Plane, camera: ViewCamera,
+    scale: float,
+) -> bool:  # fmt: skip
+    """Whether points off the plane, nearer the camera, hide the base or the body of an
+    object whose base pixels meet the plane at ``base``."""
+    import numpy as np
+
+    x1, _, x2, y2 = box
+    pixels, points = base
     seen, depth = camera.project(camera.points, scale)
     hit_depth = (points - camera.centre) @ camera.rotation[2]
     reach = max(6.0, _NEAR_SHARE * camera.width * scale)
@@ -308,12 +371,12 @@ def _stands_on_plane(box: Box, plane: Plane, camera: ViewCamera, scale: float) -
     for pixel, expected in zip(pixels, hit_depth, strict=True):
         near = np.linalg.norm(seen - pixel, axis=1) <= reach
         if near.any() and _hidden(near, off_plane, depth, expected - 0.5 * plane.radius):
-            return False
+            return True
     # Nor is the object's body behind something: points seen inside its box, off the plane
     # and nearer than its base by more than the surface radius.
     inside = (seen[:, 0] >= x1) & (seen[:, 0] <= x2) & (seen[:, 1] >= box[1]) & (seen[:, 1] < y2)
     front = float(hit_depth.min()) - plane.radius
-    return not (inside.any() and _hidden(inside, off_plane, depth, front))
+    return bool(inside.any() and _hidden(inside, off_plane, depth, front))
 
 
 def _hidden(among: np.ndarray, off_plane: np.ndarray, depth: np.ndarray, limit: float) -> bool:

@@ -34,6 +34,9 @@ INLIER_DISTANCE = 0.005
 SURFACE_RADIUS = 0.025
 """A point of the plane is on the surface when an inlier is within this share of the view's
 median depth (about 12 cm at 5 m): between the points seen on it, not past its edge."""
+MIN_LEVEL_SEEN = 5
+"""The scene's level plane checks a view's detected supports only when the view sees at least
+this many of its points (the surface is in the picture)."""
 _MIN_HEIGHT = 0.05  # the camera must be this share of the median depth above the plane
 
 
@@ -110,7 +113,9 @@ def level_scene(scene: Scene) -> Scene:
     spread = np.linalg.svd(on - on.mean(axis=0), compute_uv=False) / math.sqrt(len(on))
     if spread[1] < LEVEL_SPREAD * depth:
         return scene  # a strip of points (a frame's edge), not a floor or a table
-    return replace(scene, up=found[0], up_from="dominant plane")
+    return replace(
+        scene, up=found[0], up_from="dominant plane", level_offset=found[1], level_points=on
+    )
 
 
 def fit_view_plane(scene: Scene, path: str, sha256: str) -> Plane | None:
@@ -149,6 +154,29 @@ def fit_view_plane(scene: Scene, path: str, sha256: str) -> Plane | None:
         return None  # points along a line (an edge), not a surface
     height = float(normal @ camera.centre - offset)
     return Plane(normal=normal, offset=offset, inliers=inliers, radius=radius, height=height)
+
+
+def level_plane(scene: Scene, path: str) -> Plane | None:
+    """The scene's dominant level plane (see :func:`level_scene`) in one view, with every
+    model point on it, when the camera is above it and sees at least MIN_LEVEL_SEEN of its
+    points; else None. It checks what stands on a detected support where the view's own
+    points are too few for a plane of its own (is the base on the desk, or on a partition's
+    edge?). It is no support itself: with so few points, what hides it cannot be seen."""
+    import numpy as np
+
+    camera = scene.cameras.get(path)
+    if camera is None or scene.level_points is None or scene.level_offset is None:
+        return None
+    depth = _median_depth(camera)
+    normal, offset = scene.up, float(scene.level_offset)
+    height = float(normal @ camera.centre - offset)
+    seen = np.abs(camera.points @ normal - offset) < INLIER_DISTANCE * depth
+    if not depth > 0 or height <= _MIN_HEIGHT * depth or int(seen.sum()) < MIN_LEVEL_SEEN:
+        return None
+    return Plane(
+        normal=normal, offset=offset, inliers=scene.level_points,
+        radius=SURFACE_RADIUS * depth, height=height,
+    )  # fmt: skip
 
 
 def _three_point_planes(

@@ -84,6 +84,11 @@ class Scene:
     up_from: str = "cameras"
     """"cameras" (the poses' estimate from the cameras' up, which leans with their pitch) or
     "dominant plane" (the normal of the plane most points lie on, see planes.level_scene)."""
+    level_offset: float | None = None
+    """With ``up_from`` "dominant plane": that plane is ``up . x = level_offset``..."""
+    level_points: np.ndarray | None = None
+    """... and these are the model's points on it (M x 3): the desk or the floor, seen from
+    every view, for views whose own points are too few to fit a plane to."""
 
     def record(self) -> dict[str, Any]:
         """What the composites document says of the scale."""

@@ -14,6 +14,7 @@ from real2sim.composite.compose import Skips, make_composites
 from real2sim.composite.config import CompositeConfig, Progress, check_config, config_params
 from real2sim.composite.cutouts import (
     Cutout,
+    best_cut_off,
     best_refused_confidence,
     find_cutouts,
     missing_cutout,
@@ -27,7 +28,7 @@ from real2sim.composite.dataset import (
     remove_stale,
     write_dataset,
 )
-from real2sim.composite.layers import Setting
+from real2sim.composite.layers import MAX_UPSCALE, Setting
 from real2sim.composite.nodes import target_nodes
 from real2sim.composite.objects import (
     DEFAULT_OBJECT_SIZE,
@@ -122,7 +123,10 @@ def run(
     if not cutouts:
         low = best_refused_confidence(classes, all_views, config.min_source_conf)
         threshold = float(config.min_source_conf)
-        raise missing_cutout(name, classes, assets_dir, None if low is None else (low, threshold))
+        cut_off = best_cut_off(classes, all_views, config.min_source_conf)
+        raise missing_cutout(
+            name, classes, assets_dir, None if low is None else (low, threshold), cut_off
+        )
     scene = load_level_scene(poses, model_dir, detections)
     setting = Setting(
         config=config,
@@ -130,14 +134,14 @@ def run(
         preferences=tuple(supports_for(name, config.supports)),
         poses=poses,
         scene=scene,
-        # An untagged graph knows no support at all (the caller says so): the lower part.
-        anywhere=bool(config.anywhere) or (untagged and scene is None),
+        # An untagged graph knows no detected support: only fitted planes, or --anywhere.
+        anywhere=bool(config.anywhere),
     )
     made, skips = make_composites(
         setting, views, cutouts, images_dir, photos, output_dir, progress, warnings
     )
     if not made.records:
-        raise _none_made(name, skips, setting)
+        raise _none_made(name, skips, setting, untagged)
     write_dataset(output_dir, name, made)
 
     params = config_params(config)
@@ -208,18 +212,44 @@ def _require_a_photo(views: Mapping[str, list[View]], nodes: Sequence[str] | Non
         )
 
 
-def _none_made(name: str, skips: Skips, setting: Setting) -> InputError:
+def _none_made(name: str, skips: Skips, setting: Setting, untagged: bool) -> InputError:
     """The error for a run that made no composite: how many views were tried, why each was
     skipped, and what to do."""
     summary = skips.summary()
     hint = "" if setting.anywhere else " give --anywhere to use the lower part of the image,"
+    known = (
+        " The graph is not tagged, so no table or other support is known: run 'real2sim tag'."
+        if untagged
+        else ""
+    )
+    scene = setting.scene
+    if scene is not None and scene.up_from != "dominant plane":
+        known += (
+            " No plane was fitted: nothing level holds enough of the poses' points (a wall, "
+            "not a floor or a table, fills these photos)."
+        )
     return InputError(
         f"no composite of {name!r} could be made: of {summary['tried']} view(s) tried, "
         f"{summary['no_support']} show nothing it can rest on, {summary['no_room']} have no "
         f"free place on their support and {summary['upscale']} would enlarge its picture too "
-        f"much. Photograph a table or the floor it can stand on (or run 'real2sim build "
-        f"--poses' for fitted planes),{hint} or name other --nodes."
+        f"much (more than {MAX_UPSCALE:g}x; by node: {_per_node(skips)}).{known} Photograph a "
+        f"table or the floor it can stand on (or run 'real2sim build --poses' for fitted "
+        f"planes),{hint} or name other --nodes."
     )
+
+
+def _per_node(skips: Skips) -> str:
+    """Each node's skipped views by reason, e.g. ``part_0: 8 no support, 2 upscale``."""
+    by_node: dict[str, dict[str, int]] = {}
+    for (node, _), reason in sorted(skips.views.items()):
+        counts = by_node.setdefault(node, {})
+        counts[reason] = counts.get(reason, 0) + 1
+    parts = [
+        f"{node[:40]}: " + ", ".join(f"{n} {reason}" for reason, n in sorted(counts.items()))
+        for node, counts in by_node.items()
+    ]
+    shown = "; ".join(parts[:8])
+    return shown + ("; ..." if len(parts) > 8 else "")
 
 
 def _default_inputs(
