@@ -12,14 +12,24 @@ directly, and sequential matching from 50 to 200 photos.
    flipped upside down and turned half a turn (4 x 50 distinct images, in that order), at
    480 px, as captures of the first 50, 100 and 200. The time per photo of each phase should
    stay flat for feature extraction and matching (linear cost); mapping is reported too.
+3. The mappers: incremental, global and hierarchical on the 50 fox photos at 800 px (exhaustive,
+   ten nodes of five photos) and on the 200 photos of part 2 (sequential, twenty nodes of ten),
+   one after the other in one work folder, so that the features and matches of the first run
+   are shared and each mapper's own cost is its mapping step. Per mapper: the mapping step
+   (wall / CPU), the whole run (shared features and matches + mapping + graph), the registered
+   share, and the camera-centre RMSE and worst node-centre error after a similarity (Umeyama)
+   alignment to the known fox poses, as a share of the scene extent. The mirrored and flipped
+   copies of part 2 are compared with the mirrored known poses (x negated).
 
 Run: python benchmarks/bench_poses.py [--shared ../shared] [--repeats 2] [--skip-scaling]
+     [--skip-mappers]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import shutil
@@ -200,7 +210,91 @@ def child_direct(workspace: Path, matcher: str, size: int, threads: int) -> dict
     }
 
 
-def run_child(script: Path, variant: str, workspace: Path, matcher: str, size: int, threads: int):
+def child_mapper(
+    workspace: Path, matcher: str, size: int, threads: int, mapper: str, shared: Path
+) -> dict[str, Any]:
+    """poses.run with ``mapper`` in the work folder the other mappers use (features and matches
+    of the first run reused), and its errors against the known poses."""
+    from real2sim import poses
+
+    capture = json.loads((workspace / "capture.json").read_text())
+    graph = json.loads((workspace / "graph.json").read_text())
+    config = poses.PosesConfig(
+        matcher=matcher,  # type: ignore[arg-type]
+        mapper=mapper,  # type: ignore[arg-type]
+        max_image_size=size,
+        threads=threads,
+    )
+    started = time.perf_counter()
+    result = poses.run(config, capture, graph, workspace / "images", workspace / "poses-mappers")
+    return {
+        "seconds": time.perf_counter() - started,
+        "registered": result.poses["totals"]["registered"],
+        "in_any_model": sum(entry["images"] for entry in result.poses["models"]),
+        "total": result.poses["totals"]["total"],
+        "timings": result.timings,
+        **pose_errors(result, shared),
+    }
+
+
+def pose_errors(result: Any, shared: Path) -> dict[str, float]:
+    """Camera-centre RMSE and worst node-centre error after aligning the registered camera
+    centres to the known ones (Umeyama), as fractions of the known centres' extent."""
+    import numpy as np
+
+    frames = json.loads((shared / "data" / "fox" / "transforms.json").read_text())["frames"]
+    known = {Path(f["file_path"]).stem: np.asarray(f["transform_matrix"])[:3, 3] for f in frames}
+    registered = [entry for entry in result.poses["images"] if entry["registered"]]
+    truth = {entry["path"]: known_centre(known, entry["path"]) for entry in registered}
+    recovered = np.array([entry["centre"] for entry in registered])
+    target = np.array([truth[entry["path"]] for entry in registered])
+    scale, rotation, translation = umeyama(recovered, target)
+    aligned = scale * recovered @ rotation.T + translation
+    extent = max(math.dist(a, b) for a in target for b in target)
+    rmse = float(np.sqrt(((aligned - target) ** 2).sum(axis=1).mean()))
+    node_errors = []
+    for node in result.graph_data["nodes"]:
+        members = [truth[e["path"]] for e in registered if e["node"] == node["id"]]
+        if "position" in node and members:
+            placed = scale * rotation @ np.asarray(node["position"]) + translation
+            node_errors.append(float(np.linalg.norm(placed - np.mean(members, axis=0))))
+    return {"centre_rmse": rmse / extent, "node_error": max(node_errors) / extent}
+
+
+def known_centre(known: dict[str, Any], path: str) -> Any:
+    """The known centre of a photo of part 1 ("fox/0001.jpg") or part 2 ("walk/0050-b-0001.jpg":
+    the b and c copies are mirror images, whose scene is the mirrored one)."""
+    parts = Path(path).stem.split("-")
+    centre = known[parts[-1]].copy()
+    if len(parts) == 3 and parts[1] in ("b", "c"):
+        centre[0] = -centre[0]
+    return centre
+
+
+def umeyama(source: Any, target: Any) -> tuple[float, Any, Any]:
+    """The similarity (s, R, t) minimising |target - (s R source + t)|^2 (Umeyama 1991)."""
+    import numpy as np
+
+    mean_source, mean_target = source.mean(axis=0), target.mean(axis=0)
+    centred_source, centred_target = source - mean_source, target - mean_target
+    u, singular, vt = np.linalg.svd(centred_target.T @ centred_source / len(source))
+    sign = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        sign[2, 2] = -1.0
+    rotation = u @ sign @ vt
+    scale = float(np.trace(np.diag(singular) @ sign) / ((centred_source**2).sum() / len(source)))
+    return scale, rotation, mean_target - scale * rotation @ mean_source
+
+
+def run_child(
+    script: Path,
+    variant: str,
+    workspace: Path,
+    matcher: str,
+    size: int,
+    threads: int,
+    *extra: str,
+):
     completed = subprocess.run(
         [
             sys.executable,
@@ -215,6 +309,7 @@ def run_child(script: Path, variant: str, workspace: Path, matcher: str, size: i
             str(size),
             "--threads",
             str(threads),
+            *extra,
         ],
         capture_output=True,
         text=True,
@@ -320,6 +415,68 @@ def scaling(args: argparse.Namespace, root: Path) -> None:
     print(f"  after part 2: {_load()}")
 
 
+def in_nodes(photos: Path, per_node: int) -> Path:
+    """The photos of ``photos``'s one folder moved into node folders of ``per_node`` each."""
+    target = photos.with_name(photos.name + "-nodes")
+    folder = next(path for path in photos.iterdir() if path.is_dir())
+    for index, path in enumerate(sorted(folder.glob("*.jpg"))):
+        node = target / f"n{1 + index // per_node:02d}"
+        node.mkdir(parents=True, exist_ok=True)
+        shutil.move(path, node / path.name)
+    return target
+
+
+def mappers(args: argparse.Namespace, root: Path) -> None:
+    print(
+        "part 3: the mappers, features and matches shared (made by the incremental run), "
+        f"threads {args.threads}; {_load()}"
+    )
+    fox = root / "mappers-fox"
+    fox_photos(args.shared, fox)
+    walk = root / "mappers-walk"
+    flipped_sequence(args.shared, walk, 200)
+    sets = (
+        ("fox 50, 800 px", in_nodes(fox, 5), "exhaustive", 800),
+        ("walk 200, 480 px", in_nodes(walk, 10), "sequential", 480),
+    )
+    print(
+        f"  {'set':<17} {'mapper':<12} {'mapping wall / cpu s':>20} {'run wall s':>10} "
+        f"{'registered':>10} {'in any model':>12} {'centre RMSE':>11} {'worst node':>10}"
+    )
+    for label, photos, matcher, size in sets:
+        workspace = root / f"{photos.name}-workspace"
+        ingest_capture(photos, workspace, size)
+        shared_seconds = 0.0
+        mapping: dict[str, float] = {}
+        for mapper in ("incremental", "global", "hierarchical"):
+            figures = run_child(
+                Path(__file__), "mapper", workspace, matcher, size, args.threads,
+                "--mapper", mapper,
+            )  # fmt: skip
+            t = figures["timings"]
+            if "features" in t:
+                shared_seconds = t["features"] + t["matching"]
+                print(
+                    f"  {label:<17} features + matching (shared): {shared_seconds:.1f} s wall, "
+                    f"{t['features_cpu'] + t['matching_cpu']:.1f} s cpu"
+                )
+            mapping[mapper] = t["mapping_cpu"]
+            run_seconds = shared_seconds + t["mapping"] + t["graph"]
+            print(
+                f"  {label:<17} {mapper:<12} {t['mapping']:9.1f} / {t['mapping_cpu']:6.1f} "
+                f"{run_seconds:10.1f} {figures['registered']:>5}/{figures['total']:<4} "
+                f"{figures['in_any_model']:>7}/{figures['total']:<4} "
+                f"{100 * figures['centre_rmse']:10.2f}% {100 * figures['node_error']:9.2f}%"
+            )
+        print(
+            f"  {label:<17} mapping cpu, incremental / global: "
+            f"x{mapping['incremental'] / mapping['global']:.2f}, incremental / hierarchical: "
+            f"x{mapping['incremental'] / mapping['hierarchical']:.2f} (above 1: faster than "
+            "incremental)"
+        )
+    print(f"  after part 3: {_load()}")
+
+
 def sequential_pairs(count: int, overlap: int) -> int:
     """The pairs COLMAP's sequential matcher forms (with quadratic overlap), as in pairing.cc."""
     pairs = set()
@@ -339,13 +496,21 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=960, help="long side of part 1, pixels")
     parser.add_argument("--threads", type=int, default=-1, help="pycolmap threads (-1: all)")
     parser.add_argument("--repeats", type=int, default=1, help="runs of each variant in part 1")
-    parser.add_argument("--skip-scaling", action="store_true", help="only part 1")
-    parser.add_argument("--skip-compare", action="store_true", help="only part 2")
-    parser.add_argument("--child", choices=("direct", "real2sim"), help=argparse.SUPPRESS)
+    parser.add_argument("--skip-scaling", action="store_true", help="no part 2")
+    parser.add_argument("--skip-compare", action="store_true", help="no part 1")
+    parser.add_argument("--skip-mappers", action="store_true", help="no part 3")
+    parser.add_argument("--child", choices=("direct", "real2sim", "mapper"), help=argparse.SUPPRESS)
+    parser.add_argument("--mapper", default="incremental", help=argparse.SUPPRESS)
     parser.add_argument("--workspace", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--matcher", default="exhaustive", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
+    if args.child == "mapper":
+        figures = child_mapper(
+            args.workspace, args.matcher, args.size, args.threads, args.mapper, args.shared
+        )
+        print(json.dumps(figures))
+        return
     if args.child:
         run = child_direct if args.child == "direct" else child_real2sim
         print(json.dumps(run(args.workspace, args.matcher, args.size, args.threads)))
@@ -357,6 +522,8 @@ def main() -> None:
             compare(args, Path(temp))
         if not args.skip_scaling:
             scaling(args, Path(temp))
+        if not args.skip_mappers:
+            mappers(args, Path(temp))
 
 
 if __name__ == "__main__":

@@ -189,10 +189,10 @@ def test_fox_progress_moves_through_the_phases(fox_run: Run) -> None:
     assert phases == [
         "extracting features",
         "matching (exhaustive)",
-        "mapping",
+        "mapping (incremental)",
         "building the graph",
     ]
-    mapping = fox_run.progress[fox_run.progress.index("mapping") + 1 : -1]
+    mapping = fox_run.progress[fox_run.progress.index("mapping (incremental)") + 1 : -1]
     done = [call[0] for call in mapping]
     assert done == sorted(done) and all(call[1] == 50 for call in mapping)
     assert done[-1] >= fox_run.result.poses["totals"]["registered"]

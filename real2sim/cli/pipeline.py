@@ -47,7 +47,7 @@ from real2sim.domify import DomifyConfig
 from real2sim.errors import Real2SimError
 from real2sim.ingest.stage import IngestConfig
 from real2sim.pipeline import default_of
-from real2sim.poses.stage import CameraMode, Matcher, PosesConfig
+from real2sim.poses.stage import CameraMode, Mapper, Matcher, PosesConfig
 from real2sim.tag.config import TagConfig
 
 if TYPE_CHECKING:
@@ -99,6 +99,9 @@ def build(
     require_poses: Annotated[
         bool, described(BuildConfig, "require_poses", "--require-poses")
     ] = default_of(BuildConfig, "require_poses"),
+    mapper: Annotated[
+        str, described(PosesConfig, "mapper", "--mapper", extra=_choices(Mapper))
+    ] = default_of(BuildConfig, "mapper"),
     require_tags: Annotated[
         bool, described(BuildConfig, "require_tags", "--require-tags")
     ] = default_of(BuildConfig, "require_tags"),
@@ -128,6 +131,7 @@ def build(
     from real2sim.console import ImageProgress
 
     check_photo_folder(photos)
+    check_choice("--mapper", mapper, get_args(Mapper))
     config = stage.BuildConfig(
         photos=photos,
         workspace=workspace,
@@ -135,6 +139,7 @@ def build(
         manifest=manifest,
         poses=poses,
         require_poses=require_poses,
+        mapper=mapper,  # type: ignore[arg-type]
         require_tags=require_tags,
         model=model,
         device=device,
@@ -168,6 +173,9 @@ def poses(
     matcher: Annotated[
         str, described(PosesConfig, "matcher", "--matcher", extra=_choices(Matcher))
     ] = default_of(PosesConfig, "matcher"),
+    mapper: Annotated[
+        str, described(PosesConfig, "mapper", "--mapper", extra=_choices(Mapper))
+    ] = default_of(PosesConfig, "mapper"),
     max_image_size: Annotated[
         int, described(PosesConfig, "max_image_size", "--max-image-size")
     ] = default_of(PosesConfig, "max_image_size"),
@@ -194,12 +202,14 @@ def poses(
     from real2sim.console import ImageProgress
 
     check_choice("--matcher", matcher, get_args(Matcher))
+    check_choice("--mapper", mapper, get_args(Mapper))
     check_choice("--camera-mode", camera_mode, get_args(CameraMode))
     found = workspaces.discover(workspace)
     with found.locked(on_wait=warn):
         parent = found.resolve_revision(revision or "head")
         config = recovery.PosesConfig(
             matcher=matcher,  # type: ignore[arg-type]
+            mapper=mapper,  # type: ignore[arg-type]
             max_image_size=max_image_size,
             threads=threads,
             min_shared_points=min_shared_points,

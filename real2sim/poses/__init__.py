@@ -1,10 +1,11 @@
 """Pose recovery: a capture's photos -> camera poses (pycolmap), node positions, covisibility edges.
 
 :func:`run` reconstructs the working copies of a capture with pycolmap (SIFT features, exhaustive
-or sequential matching, incremental mapping), keeps the largest model, and turns it into a new
-scene graph: each node placed at the mean of its registered camera centres, nodes linked where
-their photos see enough of the same 3D points, the graph made connected by the shortest bridging
-links. It reports, per node, how many photos were registered, and says what to try when few were.
+or sequential matching, incremental, global or hierarchical mapping), keeps the largest model,
+and turns it into a new scene graph: each node placed at the mean of its registered camera
+centres, nodes linked where their photos see enough of the same 3D points, the graph made
+connected by the shortest bridging links. It reports, per node, how many photos were
+registered, and says what to try when few were.
 
 Conventions (written into every document this package makes, see docs/poses.md):
 
@@ -50,6 +51,7 @@ from real2sim.poses.colmap import (
     min_model_size,
 )
 from real2sim.poses.colmap import _colmap_log as _colmap_log
+from real2sim.poses.colmap import _no_model_message as _no_model_message
 from real2sim.poses.export import model_points, write_ply, write_transforms
 from real2sim.poses.geometry import (
     CONVENTIONS,
@@ -65,8 +67,10 @@ from real2sim.poses.report import _node_report as _node_report
 from real2sim.poses.report import _report_warnings as _report_warnings
 from real2sim.poses.stage import (
     CAMERA_MODES,
+    MAPPERS,
     MATCHERS,
     CameraMode,
+    Mapper,
     Matcher,
     PosesConfig,
     PosesResult,
@@ -88,6 +92,7 @@ __all__ = [
     "LIKELY_CAUSES",
     "LOG_NAME",
     "LOUD_REGISTERED",
+    "MAPPERS",
     "MATCHERS",
     "MODEL_DIRNAME",
     "NEARBY_FACTOR",
@@ -98,6 +103,7 @@ __all__ = [
     "WARN_REGISTERED",
     "WHAT_TO_TRY",
     "CameraMode",
+    "Mapper",
     "Matcher",
     "Phase",
     "PoseError",

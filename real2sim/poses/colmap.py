@@ -14,10 +14,11 @@ from typing import TYPE_CHECKING, Any, BinaryIO, cast
 
 from real2sim import documents
 from real2sim.errors import PoseError
+from real2sim.imaging import write_text
 from real2sim.pipeline import Progress
 from real2sim.poses.cameras import CAMERA_MODEL, _CameraGroup, _Photo
 from real2sim.poses.geometry import camera_centre
-from real2sim.poses.report import LIKELY_CAUSES, WHAT_TO_TRY
+from real2sim.poses.report import LIKELY_CAUSES, WHAT_TO_TRY, other_mapper_advice
 
 if TYPE_CHECKING:
     import numpy as np
@@ -29,6 +30,8 @@ Phase = Callable[[str], None]
 
 # The files a run keeps in its work folder.
 DATABASE_NAME = "database.db"
+DATABASE_KEY_NAME = "database.key"  # what database.db's features and matches were made from
+CALIBRATED_DATABASE_NAME = "database-calibrated.db"  # global mapping's copy, see _map_global
 SPARSE_DIRNAME = "sparse"
 MODEL_DIRNAME = "model"
 STAGING_DIRNAME = "images"
@@ -201,6 +204,12 @@ def _match(config: PosesConfig, database: Path) -> int:
             verification_options=verification,
             device=pycolmap.Device.auto,
         )
+    return _verified_pairs(database)
+
+
+def _verified_pairs(database: Path) -> int:
+    import pycolmap
+
     with pycolmap.Database.open(str(database)) as db:
         # num_verified_image_pairs() also counts the pairs that failed verification.
         _, inliers = db.read_two_view_geometry_num_inliers()
@@ -220,18 +229,11 @@ def _map(
     sparse: Path,
     count: int,
     progress: Progress | None,
-) -> dict[int, Any]:
-    """Incremental mapping; ``progress(registered, count)`` as photos are registered."""
+) -> tuple[dict[int, Any], list[str]]:
+    """The models ``config.mapper`` finds, and what to warn about; ``progress(registered,
+    count)`` as photos are registered (only at the end for the mappers without callbacks)."""
     import pycolmap
 
-    options = pycolmap.IncrementalPipelineOptions()
-    options.num_threads = config.threads
-    options.random_seed = config.seed
-    options.mapper.random_seed = config.seed
-    options.triangulation.random_seed = config.seed
-    options.multiple_models = True
-    options.min_model_size = min_model_size(count)
-    options.extract_colors = True
     registered = 0
 
     def report(step: int) -> None:
@@ -242,16 +244,101 @@ def _map(
 
     if progress:
         progress(0, count)
-    models = pycolmap.incremental_mapping(
-        database,
-        staging,
-        sparse,
-        options=options,
-        # A new model starts from a pair of photos; then one photo is registered at a time.
-        initial_image_pair_callback=lambda: report(2),
-        next_image_callback=lambda: report(1),
-    )
-    return dict(models)
+    warnings: list[str] = []
+    if config.mapper == "global":
+        models = _map_global(config, database, staging, sparse, count, warnings)
+    elif config.mapper == "hierarchical":
+        models = _map_hierarchical(config, database, staging, sparse, count)
+    else:
+        found = pycolmap.incremental_mapping(
+            database,
+            staging,
+            sparse,
+            options=_incremental_options(config, count),
+            # A new model starts from a pair of photos; then one photo is registered at a time.
+            initial_image_pair_callback=lambda: report(2),
+            next_image_callback=lambda: report(1),
+        )
+        return dict(found), warnings
+    report(max((model.num_reg_images() for model in models.values()), default=0))
+    return models, warnings
+
+
+def _pipeline_options(options: Any, config: PosesConfig, count: int) -> Any:
+    """``options`` (a pycolmap pipeline's) with real2sim's threads, seed and model rules."""
+    options.num_threads = config.threads
+    options.random_seed = config.seed
+    options.mapper.random_seed = config.seed
+    options.multiple_models = True
+    options.min_model_size = min_model_size(count)
+    return options
+
+
+def _incremental_options(config: PosesConfig, count: int) -> Any:
+    import pycolmap
+
+    options = _pipeline_options(pycolmap.IncrementalPipelineOptions(), config, count)
+    options.triangulation.random_seed = config.seed
+    options.extract_colors = True
+    return options
+
+
+def _map_hierarchical(
+    config: PosesConfig, database: Path, staging: Path, sparse: Path, count: int
+) -> dict[int, Any]:
+    """Incremental mapping on overlapping clusters of the view graph (COLMAP's default of at
+    most 500 photos each), merged; ``num_threads`` is shared out between the clusters."""
+    import pycolmap
+
+    options = pycolmap.HierarchicalPipelineOptions()
+    options.num_threads = config.threads
+    options.incremental_options = _incremental_options(config, count)
+    return dict(pycolmap.hierarchical_mapping(database, staging, sparse, options=options))
+
+
+def _map_global(
+    config: PosesConfig,
+    database: Path,
+    staging: Path,
+    sparse: Path,
+    count: int,
+    warnings: list[str],
+) -> dict[int, Any]:
+    """Global SfM (GLOMAP) on a copy of the database whose focal lengths are first calibrated
+    from the matches (``calibrate_view_graph``, as COLMAP advises without focal priors). The
+    copy leaves database.db as matching made it, for the other mappers. Without focal priors
+    the global model can be wrong with every photo registered (see docs/poses.md): the run
+    then says so."""
+    import pycolmap
+
+    calibrated = database.with_name(CALIBRATED_DATABASE_NAME)
+    shutil.copyfile(database, calibrated)
+    try:
+        with pycolmap.Database.open(str(calibrated)) as db:
+            cameras = db.read_all_cameras()
+        if 2 * sum(1 for camera in cameras if camera.has_prior_focal_length) < len(cameras):
+            warnings.append(_GLOBAL_WITHOUT_PRIORS)
+        calibration = pycolmap.ViewGraphCalibrationOptions()
+        calibration.random_seed = config.seed
+        if not pycolmap.calibrate_view_graph(calibrated, calibration):
+            warnings.append(
+                "global mapper: the focal lengths could not be calibrated from the matches, so "
+                "the model rests on COLMAP's guess. Check it (real2sim show --points), or use "
+                "--mapper incremental."
+            )
+        options = _pipeline_options(pycolmap.GlobalPipelineOptions(), config, count)
+        options.mapper.num_threads = config.threads
+        return dict(pycolmap.global_mapping(calibrated, staging, sparse, options=options))
+    finally:
+        calibrated.unlink(missing_ok=True)
+
+
+_GLOBAL_WITHOUT_PRIORS = (
+    "global mapper: fewer than half of the cameras have a focal-length prior (EXIF "
+    "FocalLengthIn35mmFilm), which global mapping depends on: on photos without one it has "
+    "registered every photo yet placed the cameras a third of the scene off. Check the model "
+    "(real2sim show --points), or use --mapper incremental, which does not need one."
+)
 
 
 @contextlib.contextmanager
@@ -269,15 +356,22 @@ def _timed(timings: dict[str, float], name: str) -> Iterator[None]:
 
 
 def _no_model_message(
-    photos: Sequence[_Photo], features: Mapping[str, int], pairs: int, log_file: Path
+    photos: Sequence[_Photo],
+    features: Mapping[str, int],
+    pairs: int,
+    log_file: Path,
+    mapper: str,
 ) -> str:
     with_features = sum(1 for photo in photos if features.get(photo.colmap_name, 0) > 0)
     counts = sorted(features.get(photo.colmap_name, 0) for photo in photos)
     median = counts[len(counts) // 2] if counts else 0
+    # With no pair matched no mapper can start: naming one would send the user the wrong way.
+    mapper_advice = f" {other_mapper_advice(mapper)}" if pairs else ""
     return (
         f"pose recovery found no model: of {len(photos)} photos, {with_features} gave features "
         f"(median {median} per photo) and {pairs} photo pairs matched geometrically, too few to "
-        f"start a reconstruction. {LIKELY_CAUSES} {WHAT_TO_TRY} COLMAP's log: {log_file}."
+        f"start a reconstruction. {LIKELY_CAUSES} {WHAT_TO_TRY}{mapper_advice} COLMAP's log: "
+        f"{log_file}."
     )
 
 
@@ -298,31 +392,61 @@ class _ColmapJob:
     """Filled with the wall and CPU seconds of each phase (see :func:`_timed`)."""
 
 
-def _reconstruct(job: _ColmapJob) -> tuple[list[dict[str, Any]], dict[str, int]]:
+@dataclass(frozen=True)
+class _Mapped:
+    """What COLMAP made of the photos: its models, by index, and what the run found on the way."""
+
+    models: dict[int, Any]
+    features: dict[str, int]
+    """SIFT features per photo, by COLMAP name."""
+    pairs: int
+    """Photo pairs that passed geometric verification."""
+    warnings: list[str]
+    """What the mapper wants said (e.g. global mapping without calibrated focal lengths)."""
+
+
+def _reconstruct(
+    job: _ColmapJob, database_key: str, force: bool
+) -> tuple[list[dict[str, Any]], dict[str, int], list[str]]:
     """Run COLMAP; write the largest model to ``work_dir/model``. The models found (largest
-    first, the kept one marked) and the feature count of every photo."""
+    first, the kept one marked), the feature count of every photo, the mapper's warnings.
+
+    The features and matches in database.db are used again when they were made from
+    ``database_key`` (the same photos and options but the mapper), unless ``force``."""
     photos, work_dir = job.photos, job.work_dir
     database = work_dir / DATABASE_NAME
     sparse = work_dir / SPARSE_DIRNAME
     model_dir = work_dir / MODEL_DIRNAME
-    staging = work_dir / STAGING_DIRNAME
     log_file = work_dir / LOG_NAME
-    for stale in (work_dir / STATE_NAME, database):
-        stale.unlink(missing_ok=True)
+    (work_dir / STATE_NAME).unlink(missing_ok=True)
+    reuse = not force and _database_made_from(work_dir, database_key)
+    if not reuse:
+        (work_dir / DATABASE_KEY_NAME).unlink(missing_ok=True)
+        database.unlink(missing_ok=True)
     for folder in (sparse, model_dir):
         shutil.rmtree(folder, ignore_errors=True)
     sparse.mkdir(parents=True)
-    _stage_images(photos, job.images_dir, staging)
+    _stage_images(photos, job.images_dir, work_dir / STAGING_DIRNAME)
+    mapper = job.config.mapper
     try:
-        models, features, pairs = _run_colmap(job)
+        mapped = _run_colmap(job, None if reuse else database_key)
     except (RuntimeError, ValueError, OSError) as error:
         raise PoseError(
-            f"pycolmap failed: {type(error).__name__}: {error}. COLMAP's log: {log_file}. If the "
-            "disk is full or the workspace is not writable, fix that; otherwise run again with "
-            "--force, and report the log if it fails again."
+            f"pycolmap failed ({mapper} mapper): {type(error).__name__}: {error}. COLMAP's log: "
+            f"{log_file}. If the disk is full or the workspace is not writable, fix that; "
+            "otherwise run again with --force, and report the log if it fails again. If it "
+            f"failed while mapping: {other_mapper_advice(mapper)}"
         ) from error
-    if not models:
-        raise PoseError(_no_model_message(photos, features, pairs, log_file))
+    if not mapped.models:
+        raise PoseError(_no_model_message(photos, mapped.features, mapped.pairs, log_file, mapper))
+    found = _models_found(mapped.models, photos)
+    model_dir.mkdir(parents=True)
+    mapped.models[found[0]["index"]].write(model_dir)
+    return found, mapped.features, mapped.warnings
+
+
+def _models_found(models: Mapping[int, Any], photos: Sequence[_Photo]) -> list[dict[str, Any]]:
+    """Every model's photos, points and nodes, largest first, the first marked as kept."""
     node_of = {photo.colmap_name: photo.node for photo in photos}
     found: list[dict[str, Any]] = []
     for index, model in models.items():
@@ -338,44 +462,71 @@ def _reconstruct(job: _ColmapJob) -> tuple[list[dict[str, Any]], dict[str, int]]
     found.sort(key=lambda entry: (-entry["images"], -entry["points"], entry["index"]))
     for rank, entry in enumerate(found):
         entry["kept"] = rank == 0
-    model_dir.mkdir(parents=True)
-    models[found[0]["index"]].write(model_dir)
-    return found, features
+    return found
 
 
-def _run_colmap(job: _ColmapJob) -> tuple[dict[int, Any], dict[str, int], int]:
-    """Features, matches, models, with COLMAP's log in its file: the models found, the feature
-    count of every photo, the number of verified pairs."""
+def _database_made_from(work_dir: Path, database_key: str) -> bool:
+    """Whether database.db holds complete features and matches made from ``database_key``: the
+    key file is written once matching has finished, and removed before a database is made."""
+    key_file = work_dir / DATABASE_KEY_NAME
+    if not (work_dir / DATABASE_NAME).is_file() or not key_file.is_file():
+        return False
+    try:
+        return key_file.read_text(encoding="utf-8").strip() == database_key
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _run_colmap(job: _ColmapJob, new_database_key: str | None) -> _Mapped:
+    """Features and matches (made when ``new_database_key`` is given and recorded under it,
+    else read from the database), then the models, with COLMAP's log in its file."""
     import pycolmap
 
     config, photos, progress, phase = job.config, job.photos, job.progress, job.phase
     database = job.work_dir / DATABASE_NAME
-    staging = job.work_dir / STAGING_DIRNAME
-    log_file = job.work_dir / LOG_NAME
-    with _colmap_log(log_file):
+    with _colmap_log(job.work_dir / LOG_NAME):
         pycolmap.set_random_seed(config.seed)
-        if phase:
-            phase("extracting features")
-        with _timed(job.timings, "features"):
-            _extract(config, photos, job.groups, database, staging, progress)
-            features = _feature_counts(database)
+        if new_database_key is None:
+            if phase:
+                phase("reusing the features and matches of the last run")
+            features, pairs = _feature_counts(database), _verified_pairs(database)
+        else:
+            features, pairs = _features_and_matches(job, database)
+            write_text(job.work_dir / DATABASE_KEY_NAME, new_database_key + "\n")
         usable = sum(1 for photo in photos if features.get(photo.colmap_name, 0) > 0)
-        if usable < 2:
-            raise PoseError(_no_model_message(photos, features, 0, log_file))
         if phase:
-            phase(f"matching ({config.matcher})")
-        with _timed(job.timings, "matching"):
-            if progress:
-                progress(0, 1)
-            pairs = _match(config, database)
-            if progress:
-                progress(1, 1)
-        if phase:
-            phase("mapping")
+            phase(f"mapping ({config.mapper})")
         with _timed(job.timings, "mapping"):
             sparse = job.work_dir / SPARSE_DIRNAME
-            models = _map(config, database, staging, sparse, usable, progress) if pairs else {}
-    return models, features, pairs
+            staging = job.work_dir / STAGING_DIRNAME
+            models, warnings = (
+                _map(config, database, staging, sparse, usable, progress) if pairs else ({}, [])
+            )
+    return _Mapped(models, features, pairs, warnings)
+
+
+def _features_and_matches(job: _ColmapJob, database: Path) -> tuple[dict[str, int], int]:
+    """Extract and match into ``database``: the feature count of every photo, the verified
+    pairs. Raises PoseError when fewer than two photos gave features."""
+    config, photos, progress, phase = job.config, job.photos, job.progress, job.phase
+    log_file = job.work_dir / LOG_NAME
+    if phase:
+        phase("extracting features")
+    with _timed(job.timings, "features"):
+        _extract(config, photos, job.groups, database, job.work_dir / STAGING_DIRNAME, progress)
+        features = _feature_counts(database)
+    usable = sum(1 for photo in photos if features.get(photo.colmap_name, 0) > 0)
+    if usable < 2:
+        raise PoseError(_no_model_message(photos, features, 0, log_file, config.mapper))
+    if phase:
+        phase(f"matching ({config.matcher})")
+    with _timed(job.timings, "matching"):
+        if progress:
+            progress(0, 1)
+        pairs = _match(config, database)
+        if progress:
+            progress(1, 1)
+    return features, pairs
 
 
 @dataclass(frozen=True)

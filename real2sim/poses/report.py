@@ -27,6 +27,21 @@ WHAT_TO_TRY = (
     "--max-image-size (smaller can help blurry or noisy photos, larger helps fine texture)."
 )
 
+# What to say about the mapper that ran when it found no model or registered too few photos.
+_OTHER_MAPPER_ADVICE = {
+    "incremental": "The incremental mapper needs a good starting pair of photos; --mapper global "
+    "solves for all photos at once and may get further.",
+    "global": "The global mapper depends on the focal lengths it estimates from the matches; "
+    "try --mapper incremental, the most robust.",
+    "hierarchical": "Try --mapper incremental: the hierarchical mapper runs it on clusters and "
+    "merges them, which only pays off for thousands of photos.",
+}
+
+
+def other_mapper_advice(mapper: str) -> str:
+    """Which mapper ran, and which other one to try."""
+    return f"Mapper used: {mapper}. {_OTHER_MAPPER_ADVICE.get(mapper, '')}".strip()
+
 
 def _node_report(registered: int, total: int) -> str:
     if registered == 0:
@@ -81,6 +96,7 @@ def _report_warnings(
     models: Sequence[Mapping[str, Any]],
     registered: int,
     total: int,
+    mapper: str = "incremental",
 ) -> list[str]:
     """What a colleague would say about the registration: per node, models, overall."""
     warn: list[str] = []
@@ -106,7 +122,7 @@ def _report_warnings(
     if registered < LOUD_REGISTERED * total:
         warn.append(
             f"only {registered} of {total} photos were registered in all. {LIKELY_CAUSES} "
-            f"{WHAT_TO_TRY}"
+            f"{WHAT_TO_TRY} {other_mapper_advice(mapper)}"
         )
     return warn
 

@@ -46,6 +46,8 @@ Matcher = Literal["exhaustive", "sequential"]
 MATCHERS: tuple[str, ...] = get_args(Matcher)
 CameraMode = Literal["per-folder", "per-camera-model", "single"]
 CAMERA_MODES: tuple[str, ...] = get_args(CameraMode)
+Mapper = Literal["incremental", "global", "hierarchical"]
+MAPPERS: tuple[str, ...] = get_args(Mapper)
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,11 @@ class PosesConfig:
     matcher: Matcher = "exhaustive"
     """Which photo pairs are matched: every pair (small captures), or each photo with the next
     ``sequential_overlap`` ones in capture order (walk-throughs, videos; cost linear in photos)."""
+    mapper: Mapper = "incremental"
+    """How the poses are solved from the matches: incremental (one photo at a time from a
+    starting pair: the most robust), global (GLOMAP: all rotations, then all positions at once),
+    or hierarchical (incremental on clusters of up to 500 photos, then merged: for thousands of
+    photos). Changing it reuses the features and matches of the last run."""
     max_image_size: int = 1600
     """Long side, in pixels, at which SIFT features are extracted (larger working copies are
     downscaled for extraction only; camera intrinsics stay in working-copy pixels)."""
@@ -94,15 +101,21 @@ class PosesResult:
     reused: bool
     """The model of an earlier run with the same photos and parameters was used (no COLMAP)."""
     timings: dict[str, float]
-    """Wall seconds per phase of this run ("features", "matching", "mapping", "graph"; only
-    "graph" when the model was reused) and process CPU seconds of every thread ("<phase>_cpu").
-    Not part of any document: they vary."""
+    """Wall seconds per phase of this run ("features", "matching", "mapping", "graph"; no
+    "features" and "matching" when those of the last run were reused, only "graph" when the
+    model was) and process CPU seconds of every thread ("<phase>_cpu"). Not part of any
+    document: they vary."""
 
 
 def _check_config(config: PosesConfig) -> None:
     if config.matcher not in MATCHERS:
         raise InputError(
             f"--matcher: {config.matcher!r} is not a matcher; use one of {', '.join(MATCHERS)}."
+        )
+    if config.mapper not in MAPPERS:
+        raise InputError(
+            f"--mapper: {str(config.mapper)[:200]!r} is not a mapper; use one of "
+            f"{', '.join(MAPPERS)}."
         )
     if config.camera_mode not in CAMERA_MODES:
         raise InputError(
@@ -217,10 +230,12 @@ def _graph_result(
         )
     models = state["models"]
     registered = len(cameras.images)
-    warn += _report_warnings(reports, new_graph, models, registered, len(photos))
+    warn += _report_warnings(reports, new_graph, models, registered, len(photos), config.mapper)
+    warn += state.get("mapping_warnings", [])
     warn += _featureless_warnings(photos, state["features"])
     warn += graph_warnings
     recovery = {
+        "mapper": config.mapper,
         "registered": registered,
         "total": len(photos),
         "models": len(models),
@@ -235,6 +250,7 @@ def _graph_result(
         "scale": scale_info,
         "model": {
             "path": MODEL_DIRNAME,
+            "mapper": config.mapper,
             "images": registered,
             "points": int(model.num_points3D()),
             "mean_reprojection_error": round(float(model.compute_mean_reprojection_error()), 4),
@@ -358,6 +374,7 @@ class PosesStage:
             ) from None
         totals = result.poses.get("totals", {})
         figures = {
+            "mapper": config.mapper,
             "registered": f"{totals.get('registered', '?')}/{totals.get('total', '?')}",
             "edges": len(result.graph_data["edges"]),
         }

@@ -20,9 +20,10 @@ STATE_FORMAT = documents.FORMAT_PREFIX + STATE_KIND
 """The ``format`` of ``reconstruction.json``, the key and the outcome of the last COLMAP run."""
 
 
-def _reconstruction_key(
+def _database_key(
     config: PosesConfig, photos: Sequence[_Photo], groups: Mapping[str, _CameraGroup]
 ) -> str:
+    """What the features and matches in database.db depend on: everything but the mapper."""
     import pycolmap
 
     return documents.sha256_json(
@@ -45,6 +46,14 @@ def _reconstruction_key(
     )
 
 
+def _reconstruction_key(config: PosesConfig, database_key: str) -> str:
+    """What the model depends on: the features and matches, and the mapper. The incremental
+    mapper keeps the key it had before there was a choice, so that older models stay valid."""
+    if config.mapper == "incremental":
+        return database_key
+    return documents.sha256_json({"database": database_key, "mapper": config.mapper})
+
+
 def _load_state(work_dir: Path, key: str) -> dict[str, Any] | None:
     """The state of the model in ``work_dir`` if it was made with ``key``; None when there is
     none or it cannot be trusted (damaged, another version, an older private format): the
@@ -64,26 +73,38 @@ def _write_state(work_dir: Path, state: Mapping[str, Any]) -> None:
 
 
 def _new_state(
-    job: _ColmapJob, key: str, models: list[dict[str, Any]], features: dict[str, int]
+    job: _ColmapJob,
+    key: str,
+    models: list[dict[str, Any]],
+    features: dict[str, int],
+    mapping_warnings: list[str],
 ) -> dict[str, Any]:
-    """The poses-state document of a run: the photos it read, the key, the models found."""
+    """The poses-state document of a run: the photos it read, the key, the models found, what
+    the mapper warned about."""
     photos = [
         {"path": photo.path, "sha256": photo.record["sha256"], "kind": "photo"}
         for photo in job.photos
     ]
     return documents.new_document(
-        STATE_KIND, params={}, inputs=photos, key=key, models=models, features=features
+        STATE_KIND,
+        params={},
+        inputs=photos,
+        key=key,
+        models=models,
+        features=features,
+        mapping_warnings=mapping_warnings,
     )
 
 
 def _recover_model(job: _ColmapJob, force: bool) -> tuple[dict[str, Any], bool]:
     """The state of the model in ``job.work_dir``: reused when its key matches (unless
     ``force``), else made now; and whether it was reused."""
-    key = _reconstruction_key(job.config, job.photos, job.groups)
+    database_key = _database_key(job.config, job.photos, job.groups)
+    key = _reconstruction_key(job.config, database_key)
     state = None if force else _load_state(job.work_dir, key)
     if state is not None:
         return state, True
-    models, features = _reconstruct(job)
-    state = _new_state(job, key, models, features)
+    models, features, mapping_warnings = _reconstruct(job, database_key, force)
+    state = _new_state(job, key, models, features, mapping_warnings)
     _write_state(job.work_dir, state)
     return state, False
