@@ -14,6 +14,7 @@ from real2sim.cli.options import JsonOption, WorkspaceOption, comma_list
 from real2sim.cli.output import (
     evaluation_summary,
     navigation_table,
+    perception_tables,
     print_evaluation_json,
     print_warnings,
     shown_path,
@@ -118,6 +119,26 @@ def evaluate(
             "visited); the results hold both.",
         ),
     ] = "time",
+    perception: Annotated[
+        str,
+        typer.Option(
+            "--perception",
+            help="perfect: an agent finds every object at its node; detector: only those the "
+            "capture's YOLO detects in the node's composite views (needs 'real2sim composite'; "
+            "SR against the optimum seen the same way); both: both runs, side by side.",
+        ),
+    ] = "perfect",
+    model: Annotated[
+        str | None,
+        typer.Option(
+            "--model",
+            "-m",
+            help="The detector of --perception detector: the model the capture was tagged "
+            "with (checked) \\[default: as tag: $REAL2SIM_MODEL, else the shipped YOLOv8n]; "
+            "not needed when every composite was detected before (cached).",
+            show_default=False,
+        ),
+    ] = None,
     paper_rows: Annotated[
         bool | None,
         typer.Option(
@@ -204,6 +225,43 @@ def evaluate(
         int, typer.Option("--llm-concurrency", help="Requests in flight at once.")
     ] = 4,
     threads: Annotated[int, typer.Option("--threads", help="torch threads for the policies.")] = 1,
+    envs: Annotated[
+        int,
+        typer.Option(
+            "--envs",
+            help="Environments each learned agent trains on at once: 1, 2, 4, 8, 16, 32 or 64 "
+            "(1 is SB3's own loop over one env; more are stepped together with numpy). A "
+            "policy trained with another --envs is another policy.",
+        ),
+    ] = 1,
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers",
+            "-j",
+            help="Processes the work (a policy to train, a DOM to score) runs on; with "
+            "--executor ray, the CPUs of the local Ray instance. The results are the same "
+            "whatever it is.",
+        ),
+    ] = 1,
+    executor: Annotated[
+        str,
+        typer.Option(
+            "--executor",
+            help="local (this machine's --workers processes) or ray (Ray tasks: pip install "
+            "'real2sim[ray]').",
+        ),
+    ] = "local",
+    ray_address: Annotated[
+        str | None,
+        typer.Option(
+            "--ray-address",
+            metavar="ADDR",
+            help="The Ray cluster to run on, as `ray start --head` printed it \\[default: a "
+            "local Ray instance].",
+            show_default=False,
+        ),
+    ] = None,
     agent_timeout: Annotated[
         float | None,
         typer.Option(
@@ -243,8 +301,14 @@ def evaluate(
         policy_dir=policies,
         keep_trajectories=trajectories,
         threads=threads,
+        n_envs=envs,
+        workers=workers,
+        executor=executor.strip().lower(),
+        ray_address=ray_address,
         sample_policies=sample_policies,
         agent_timeout=timeout,
+        perception=perception.strip().lower(),
+        perception_model=model,
     )
     sources = evaluation.load(doms or [], workspace)
     endpoint = _Endpoint(
@@ -280,6 +344,7 @@ def evaluate(
             info(line)
     print_warnings([*outcome.warnings, *outcome.results["warnings"]])
     navigation_table(outcome.results, paper_rows)
+    perception_tables(outcome.results)
     if outcome.status == "unchanged":
         from rich.markup import escape
 

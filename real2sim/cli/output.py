@@ -196,6 +196,34 @@ def navigation_table(results: Mapping[str, Any], paper_rows: bool | None = None)
     console.print(table)
 
 
+def perception_tables(results: Mapping[str, Any]) -> None:
+    """After a run with a detector: what it found per object, and with ``both`` SR and TA by
+    perception side by side."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    from real2sim.evaluate import report
+
+    if verbosity.level < 0 or not results.get("perception"):
+        return
+    shown = (
+        ("Detection by the capture's YOLO", report.DETECTION_HEADER, report.detection_rows, 1),
+        ("SR and TA by perception", report.SIDE_BY_SIDE_HEADER, report.side_by_side_rows, 2),
+    )
+    for title, header, rows_of, labels in shown:
+        rows = rows_of(results)
+        if not rows:
+            continue
+        table = Table(title=title)
+        for index, column in enumerate(header):
+            table.add_column(column, justify="left" if index < labels else "right")
+        for row in rows:
+            table.add_row(*(escape(cell) for cell in row))
+        console.print(table)
+    if report.side_by_side_rows(results):
+        info(escape(report.SIDE_BY_SIDE_LINE))
+
+
 def average_label(over: Sequence[str]) -> str:
     from real2sim.evaluate.aggregate import average_label as label
 
@@ -238,6 +266,18 @@ def evaluation_summary(outcome: EvaluationRun) -> None:
         f"each; by node set: {timing.get('set_alignment_solves', 0)} solves, "
         f"{timing.get('set_alignment_ms_per_solve') or 0:.1f} ms each"
     )
+    work = timing.get("work") or {}
+    if work.get("resumed_blocks"):
+        info(
+            f"resumed: {work['resumed_blocks']} of {work['blocks']} blocks kept from an earlier "
+            "run that did not finish (their records are in the results)"
+        )
+    if work.get("note"):
+        warn(work["note"])
+    elif work.get("executor") not in (None, "serial"):
+        info(f"work: {work['blocks']} blocks on {work['executor']} ({work['workers']} workers)")
+    if "perception_seconds" in timing:
+        info(f"perception: the detector's findings in {timing['perception_seconds']:.1f} s")
     info("wrote " + ", ".join(shown_path(path) for path in outcome.written.values()))
 
 
@@ -252,7 +292,19 @@ def print_evaluation_json(workspace: Path | None, outcome: EvaluationRun) -> Non
         table=results["table"],
         training=results["training"],
         timing=results["timing"],
+        **_perception_json(results),
     )
+
+
+def _perception_json(results: Mapping[str, Any]) -> dict[str, Any]:
+    """``perception`` in ``--json`` (a run with a detector), without the detector's records."""
+    entry = results.get("perception")
+    if not entry:
+        return {}
+    detector = entry.get("detector")
+    if detector is not None:
+        entry = {**entry, "detector": {"table": detector["table"]}}
+    return {"perception": entry}
 
 
 # --------------------------------------------------------------------------- documents

@@ -152,6 +152,50 @@ def summarise(
     return rows
 
 
+PERCEIVED_FIELDS: tuple[str, ...] = ("sr", "ta", "found", "optimum")
+"""What the perception comparison puts side by side (summary means, SR and TA in %)."""
+
+
+def perception_side_by_side(
+    perfect: Sequence[Mapping[str, Any]],
+    detector: Sequence[Mapping[str, Any]],
+    end_to_end: Mapping[tuple[str, str], float | None],
+) -> list[dict[str, Any]]:
+    """Per agent and scenario (all graphs pooled), each of :data:`PERCEIVED_FIELDS` from two
+    summaries: ``sr_perfect``, ``sr_detector``, ``ta_perfect``, ...; missing cells are None;
+    and ``sr_detector_true_optimum`` from ``end_to_end`` (:func:`end_to_end_sr`)."""
+    by_key = {(row["agent"], row["scenario"]): row for row in detector if row["graph"] == "all"}
+    rows = []
+    for row in perfect:
+        if row["graph"] != "all":
+            continue
+        key = (row["agent"], row["scenario"])
+        other = by_key.get(key, {})
+        cells = {"agent": row["agent"], "scenario": row["scenario"]}
+        for name in PERCEIVED_FIELDS:
+            cells[f"{name}_perfect"] = row[name]
+            cells[f"{name}_detector"] = other.get(name)
+        cells["sr_detector_true_optimum"] = end_to_end.get(key)
+        rows.append(cells)
+    return rows
+
+
+def end_to_end_sr(
+    perfect: Sequence[Mapping[str, Any]], detector: Sequence[Mapping[str, Any]]
+) -> dict[tuple[str, str], float | None]:
+    """Per agent and scenario, the mean of found through the detector / ``|O*|`` of the world
+    as it is (the perfect run's optimum of the same episode), in percent."""
+    optimum = {
+        (r["graph"], r["scenario"], r["agent"], r["start"], r["episode"]): r["optimum"]
+        for r in perfect
+    }
+    values: dict[tuple[str, str], list[float]] = defaultdict(list)
+    for r in detector:
+        true = optimum[(r["graph"], r["scenario"], r["agent"], r["start"], r["episode"])]
+        values[(r["agent"], r["scenario"])].append(metrics.success_rate(r["found"], true))
+    return {key: _mean_percent(found) for key, found in values.items()}
+
+
 def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Pool several results documents (e.g. one per graph, run separately) into one."""
     if not results:
@@ -165,6 +209,11 @@ def merge_results(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     for result in results:
         if list(result["params"]["agents"]) != names:
             raise InputError("results to merge must have the same agents in the same order.")
+        if "perception" in result:
+            raise InputError(
+                f"results of --perception {result['perception']['mode']} cannot be merged (the "
+                "detector's tables are per run); evaluate the graphs in one run instead."
+            )
         offset = len(graphs)
         graphs.extend(result["graphs"])
         records.extend({**r, "graph": r["graph"] + offset} for r in result["records"])

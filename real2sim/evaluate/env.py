@@ -53,6 +53,29 @@ if TYPE_CHECKING:
     import numpy as np
 
 
+ROLLOUT_STEPS = 2048
+"""MaskablePPO's default rollout (``n_steps`` with one env): kept whatever ``n_envs`` is."""
+
+N_ENVS_CHOICES: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
+"""``n_envs`` values that divide the rollout into equal parts per environment."""
+
+DEFAULT_N_ENVS = 1
+"""One env, SB3's own loop (the policies of every figure recorded so far). More envs collect
+steps faster, but PPO's update, which costs the same per step whatever ``n_envs`` is, dominates
+training here: benchmarks/bench_scale.py measured no gain on this 2-core machine under load
+(docs/evaluate.md), so the default stays what reproduces the recorded policies."""
+
+
+def check_n_envs(n_envs: int) -> None:
+    """Refuse an ``n_envs`` that does not divide the 2048-step rollout."""
+    if n_envs not in N_ENVS_CHOICES:
+        raise InputError(
+            f"--envs {cut(str(n_envs), 20)}: use one of {', '.join(map(str, N_ENVS_CHOICES))} "
+            f"(environments per policy; each takes an equal share of the {ROLLOUT_STEPS}-step "
+            "rollout)."
+        )
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """How a learned agent is trained."""
@@ -68,6 +91,10 @@ class TrainingConfig:
     """Overrides the agent's default reward."""
     threads: int = 1
     """torch threads while training and acting (1 keeps runs reproducible and polite)."""
+    n_envs: int = DEFAULT_N_ENVS
+    """Environments MaskablePPO steps at once (:data:`N_ENVS_CHOICES`): 1 is SB3's own loop
+    over one gymnasium env; more are stepped together with numpy (:mod:`.vec_env`), each
+    ``2048 / n_envs`` steps per rollout so every update still sees 2048 steps."""
 
     def resolved_reward(self) -> RewardConfig:
         if self.reward is not None:
@@ -284,6 +311,8 @@ def training_params(config: TrainingConfig) -> dict[str, Any]:
         "seed": config.seed,
         "no_stay": config.no_stay,
         "observe_objects": config.observe_objects,
+        # Only when not 1: a one-env policy keeps the key (and file) it had before n_envs.
+        **({"n_envs": config.n_envs} if config.n_envs != 1 else {}),
     }
 
 
@@ -323,15 +352,23 @@ def _progress_callback(progress: Callable[[int, int], None], total: int) -> Any:
 
 
 def _new_model(env: Any, seed: int, net_arch: Any = None) -> Any:
-    """A MaskablePPO on ``env`` with the default parameters, its logger writing nowhere.
+    """A MaskablePPO on ``env`` with the default parameters (the rollout of ``n_steps`` per
+    env adds up to the default 2048 steps), its logger writing nowhere.
 
     SB3's own logger would make an empty ``$TMPDIR/SB3-<timestamp>`` folder per model."""
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.logger import Logger
 
     policy_kwargs = {"net_arch": net_arch} if net_arch is not None else None
+    n_envs = int(getattr(env, "num_envs", 1))
     model = MaskablePPO(
-        "MlpPolicy", env, seed=seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs
+        "MlpPolicy",
+        env,
+        n_steps=ROLLOUT_STEPS // n_envs,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        policy_kwargs=policy_kwargs,
     )
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model
@@ -345,7 +382,10 @@ def _stored_policy(
     trained again)."""
     size = len(dom.node_ids)
     inputs = observation_size(size, config.observe_objects)
-    stored = policies.load(files, key, policies.expected_model(inputs, size))
+    expected = policies.expected_model(inputs, size)
+    stored = policies.load(
+        files, key, expected, {"n_envs": config.n_envs} if config.n_envs != 1 else None
+    )
     if not isinstance(stored, policies.Stored):
         return stored
     env = _training_env(dom, config)
@@ -362,8 +402,16 @@ def _stored_policy(
 
 
 def _training_env(dom: DomView, config: TrainingConfig) -> Any:
-    return make_env(
-        dom, config.resolved_reward(), config.no_stay, observe_objects=config.observe_objects
+    """One gymnasium env (SB3 wraps it in its DummyVecEnv: the original path) or
+    ``n_envs`` environments stepped together."""
+    if config.n_envs == 1:
+        return make_env(
+            dom, config.resolved_reward(), config.no_stay, observe_objects=config.observe_objects
+        )
+    from real2sim.evaluate.vec_env import vec_environment
+
+    return vec_environment(
+        dom, config.resolved_reward(), config.n_envs, config.no_stay, config.observe_objects
     )
 
 
@@ -376,6 +424,7 @@ def train_policy(
     """Train (or load, when ``directory`` holds one with the same key) a MaskablePPO policy."""
     if config.steps < 1:
         raise InputError(f"--train-steps must be at least 1, got {config.steps}.")
+    check_n_envs(config.n_envs)
     key = policy_key(dom, config)
     files = policies.PolicyFiles.of(directory, config.agent, key) if directory is not None else None
     notes: tuple[str, ...] = ()

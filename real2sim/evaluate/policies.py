@@ -4,7 +4,8 @@ A policy trained for key ``K`` is two files in the policy folder::
 
     <agent>-<K[:16]>.weights.pt     torch.save(model.policy.state_dict()): tensors only
     <agent>-<K[:16]>.policy.json    a real2sim/policy document: the training parameters
-                                    (agent, reward, steps, seed, no_stay), the key, what
+                                    (agent, reward, steps, seed, no_stay, n_envs), the
+                                    key, what
                                     rebuilds the same MaskablePPO (``model``: observation
                                     size, action count, net arch) and the weights' sha256
 
@@ -131,10 +132,16 @@ def _library_versions() -> dict[str, str]:
     return {"torch": torch.__version__, "sb3_contrib": sb3_contrib.__version__}
 
 
-def load(files: PolicyFiles, key: str, expected_model: Mapping[str, Any]) -> Stored | str | None:
+def load(
+    files: PolicyFiles,
+    key: str,
+    expected_model: Mapping[str, Any],
+    expected_params: Mapping[str, Any] | None = None,
+) -> Stored | str | None:
     """The stored policy for ``key``; None when there is none; a one-line reason (str) when
-    there is one that cannot be used (damaged, for another DOM, not tensors): the caller trains
-    again and says why. Never runs code from the files."""
+    there is one that cannot be used (damaged, for another DOM, trained otherwise, e.g. with
+    another ``n_envs`` in ``expected_params``, not tensors): the caller trains again and says
+    why. Never runs code from the files."""
     if not files.params.is_file() or not files.weights.is_file():
         if files.legacy.is_file():
             return (
@@ -146,7 +153,9 @@ def load(files: PolicyFiles, key: str, expected_model: Mapping[str, Any]) -> Sto
         document = documents.read_document(files.params, expected="policy")
     except DocumentError as unreadable:
         return f"{cut(str(unreadable))}; trained again."
-    mismatch = _mismatch(document, files, key, expected_model)
+    mismatch = _mismatch(document, files, key, expected_model) or _other_params(
+        document, expected_params or {}
+    )
     if mismatch is not None:
         return f"{files.params}: {mismatch}; trained again."
     try:
@@ -176,6 +185,18 @@ def _mismatch(
         return "the document of a network other than this DOM's"
     if documents.sha256_file(files.weights) != sha256:
         return f"{files.weights.name} does not match the sha256 recorded for it"
+    return None
+
+
+def _other_params(document: Mapping[str, Any], expected: Mapping[str, Any]) -> str | None:
+    """Which training parameter of ``document`` differs from ``expected`` (a policy trained
+    with another n_envs is another policy, even under a planted key), or None."""
+    params = document.get("params")
+    for name, value in expected.items():
+        recorded = params.get(name) if isinstance(params, Mapping) else None
+        if recorded != value:
+            shown = cut(repr(recorded), 40)
+            return f"a policy trained with {name} {shown}, not {value!r}"
     return None
 
 

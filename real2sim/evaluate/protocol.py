@@ -15,7 +15,9 @@ baseline and is derived with ``domify`` when not given, ``groups``):
    optimum ``|O*|`` is computed exactly (under the same move rule as the agents); every agent
    runs the episode from the start for ``T`` steps; SR, both TA readings (exact) and TTF are
    recorded (:mod:`~real2sim.evaluate.scoring`). A *trial* is the ``E`` episodes of one start:
-   ``start_trial`` is called before them, so agents may remember across them.
+   ``start_trial`` is called before them, so agents may remember across them. With
+   ``perception`` detector (or both) the DOM is scored as the capture's detector sees it
+   (:mod:`~real2sim.evaluate.perception`).
 4. Learned agents (``ppo``, ``tap-ppo``, ``ppo-dist``) are trained once per DOM (MaskablePPO,
    defaults) on its training episodes and cached under ``policy_dir``
    (:mod:`~real2sim.evaluate.training`).
@@ -35,7 +37,7 @@ from typing import Any
 
 from real2sim import documents, domify
 from real2sim.errors import GraphError, InputError
-from real2sim.evaluate import limits
+from real2sim.evaluate import executors, limits, work_plan
 from real2sim.evaluate import rules as protocol_rules
 from real2sim.evaluate.agents import LEARNED_AGENTS, Agent, make_agent
 from real2sim.evaluate.aggregate import (
@@ -45,6 +47,7 @@ from real2sim.evaluate.aggregate import (
     saturation_warnings,
     summarise,
 )
+from real2sim.evaluate.block_store import BlockStore
 from real2sim.evaluate.groups import (
     GraphPlan,
     check_given,
@@ -56,6 +59,14 @@ from real2sim.evaluate.groups import (
     static_counterpart,
 )
 from real2sim.evaluate.paper import is_paper_scan
+from real2sim.evaluate.perception import (
+    GraphPerception,
+    check_perception,
+    perception_warnings,
+    results_entry,
+    scored_as,
+    shared_progress,
+)
 from real2sim.evaluate.scoring import TA_READINGS, Scoring
 from real2sim.evaluate.task import DomView, dom_content_sha256
 from real2sim.evaluate.training import RUN_FACTS, AgentMaker
@@ -142,12 +153,29 @@ class EvaluationConfig:
     """Store every agent trajectory (and optimal ones) in the records."""
     threads: int = 1
     """torch threads for training and acting."""
+    n_envs: int = 1
+    """Environments each learned agent trains on at once (1, 2, 4, ..., 64; 1 is SB3's own
+    loop over one env). A policy trained with another ``n_envs`` is another policy."""
     sample_policies: bool = False
     """Learned agents draw their moves from the policy (seeded) instead of taking the most
     probable one."""
     agent_timeout: float = DEFAULT_AGENT_TIMEOUT
     """Seconds one call of a user's agent (act, reset, ...) may take before the run stops with
     an error naming it; 0: no limit. The built-in agents are not limited."""
+    perception: str = "perfect"
+    """perfect (an agent finds every object at its node), detector (only those the capture's
+    YOLO detects in the node's composite views) or both (both runs, side by side); see
+    :mod:`~real2sim.evaluate.perception`."""
+    perception_model: str | None = None
+    """The detector of ``perception``: the model the capture was tagged with; None: as
+    ``real2sim tag`` finds one."""
+    workers: int = 1
+    """Processes (or, with ``executor`` ray, the local Ray instance's CPUs) the work plan's
+    units run on; 1: all in this process. Never changes a result."""
+    executor: str = "local"
+    """local (this machine) or ray (:mod:`~real2sim.evaluate.executors`)."""
+    ray_address: str | None = None
+    """The Ray cluster to run on (``ray start --head`` prints it); None: a local instance."""
 
 
 def agent_name(agent: str | Agent) -> str:
@@ -221,6 +249,12 @@ def plan(
         if isinstance(agent, str) and agent_name(agent) not in LEARNED_AGENTS:
             make_agent(agent)  # unknown names fail before any work
     check_timeout(config.agent_timeout)
+    check_perception(config.perception)
+    executors.check(config.executor, config.workers, config.ray_address)
+    if _uses_learning(config):
+        from real2sim.evaluate.env import check_n_envs
+
+        check_n_envs(config.n_envs)
     wanted = (
         tuple(domify.normalise_scenario(s) for s in config.scenarios)
         if config.scenarios is not None
@@ -285,9 +319,15 @@ def run(
     log: Callable[[str], None] | None = None,
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None,
     names: Sequence[str | None] | None = None,
+    perception: Sequence[GraphPerception] | None = None,
+    store: BlockStore | None = None,
 ) -> dict[str, Any]:
     """The protocol (module docstring) on every graph of ``groups``; returns a results document
     (with the run's ``timing``; :func:`for_storage` is what to write).
+
+    With ``config.perception`` detector or both, ``perception`` gives per graph what the
+    detector finds at each node (:func:`real2sim.evaluate.perception.detect`): each DOM is
+    scored as it sees it (both: also as it is), with the same agents and trained policies.
 
     ``progress(done, total)`` counts agent episodes; ``training_progress(description)`` gives a
     ``(steps done, steps)`` callback for each policy trained; ``names`` name the graphs in
@@ -303,45 +343,78 @@ def run(
     warnings.extend(_fewer_starts(config, labels, start_nodes, rules.no_stay))
     guards = [guarded(a, config.agent_timeout) for a in config.agents if not isinstance(a, str)]
     config = replace(config, agents=tuple(_with_guards(config.agents, guards)))
-    total = sum(
+    perceptions = scored_as(config.perception)
+    if perceptions != ("perfect",) and perception is None:
+        raise InputError(
+            f"--perception {config.perception} needs what the detector finds at each node: "
+            "give perception= (real2sim.evaluate.perception.detect), or run it through "
+            "real2sim.evaluate.stage.run."
+        )
+    total = len(perceptions) * sum(
         len(group) * len(starts) * config.episodes * len(config.agents)
         for group, starts in zip(prepared, start_nodes, strict=True)
     )
-    scoring = Scoring(
-        [agent_name(agent) for agent in config.agents],
-        episodes=config.episodes,
-        no_stay=rules.no_stay,
-        ta=config.ta,
-        keep_trajectories=config.keep_trajectories,
-        total=total,
-        progress=progress,
-    )
+    progress_of = shared_progress(progress, total, perceptions)
+    detectors: Sequence[GraphPerception] = perception or ()
+    scorings = {
+        seen_as: work_plan.new_scoring(config, rules, total, progress_of(seen_as))
+        for seen_as in perceptions
+    }
     maker = AgentMaker(config, rules, log, training_progress)
-    graphs: list[dict[str, Any]] = []
+    graphs = [
+        _graph_entry(group, static_view, starts, label, config.episodes)
+        for group, static_view, starts, label in zip(
+            prepared, views, start_nodes, labels, strict=True
+        )
+    ]
+    executor, plain = _executor(config)
+    driver = work_plan.Driver(
+        config, rules, maker, scorings, executor, detectors, store, log, training_progress
+    )
+    blocks = work_plan.blocks_of(prepared, start_nodes, labels)
     try:
-        for index, (group, static_view, starts, label) in enumerate(
-            zip(prepared, views, start_nodes, labels, strict=True)
-        ):
-            graphs.append(_graph_entry(group, static_view, starts, label, config.episodes))
-            for scenario, document in group.items():
-                view = (
-                    static_view
-                    if scenario == "static"
-                    else DomView(document, f"{label} {scenario} DOM")
-                )
-                agents = maker.make(view, document, scenario, index, label)
-                scoring.scenario(index, scenario, view, starts, agents)
-            if log is not None:
-                log(f"{label} done ({len(static_view.node_ids)} nodes)")
+        driver.run(blocks)
     finally:
+        executor.close()
         for guard in guards:
             guard.close()
+    scoring = scorings[perceptions[0]]
     scoring.training = maker.entries
-    warnings.extend(scoring.inexact_warning())
+    work = {  # how the run went, not a result: in the timing, which is not stored
+        "executor": executor.name,
+        "workers": 1 if plain else config.workers,
+        "blocks": len(blocks) * len(scorings),
+        "resumed_blocks": driver.resumed,
+        "note": "--workers/--executor ignored: your own agents and the llm agents run in this "
+        "process only, so everything ran here."
+        if plain and (config.workers > 1 or config.executor != "local")
+        else None,
+    }
+    for each in scorings.values():
+        warnings.extend(each.inexact_warning())
+    perceived = None
+    if perception is not None and config.perception != "perfect":
+        records = {seen_as: each.records for seen_as, each in scorings.items()}
+        perceived = results_entry(
+            config.perception, perception, prepared, config.episodes, records,
+            scoring.names, _scenarios_run(prepared),
+        )  # fmt: skip
+        warnings.extend(perception_warnings(perceived, labels))
     used_starts = max(len(starts) for starts in start_nodes)
-    return _results_document(
-        config, rules, prepared, graphs, inputs, scoring, warnings, used_starts
+    document = _results_document(
+        config, rules, prepared, graphs, inputs, scoring, warnings, used_starts, perceived
     )
+    document["timing"]["work"] = work
+    return document
+
+
+def _executor(config: EvaluationConfig) -> tuple[executors.Executor, bool]:
+    """Where the work plan runs, and whether it was brought back into this process (your own
+    agents and the endpoint LLM agents live in this process only)."""
+    wants_workers = config.workers > 1 or config.executor != "local"
+    if wants_workers and any(not isinstance(agent, str) for agent in config.agents):
+        return executors.InProcess(), True
+    return executors.make_executor(config.executor, config.workers, config.ray_address), False
 
 
 def _with_guards(agents: Sequence[str | Agent], guards: Sequence[Agent]) -> list[str | Agent]:
@@ -395,14 +468,19 @@ def _graph_entry(
     }
 
 
+def _scenarios_run(prepared: Sequence[Mapping[str, Any]]) -> list[str]:
+    return [s for s in ("static", *DYNAMIC_SCENARIOS) if any(s in g for g in prepared)]
+
+
 def _results_document(
     config: EvaluationConfig, rules: protocol_rules.Rules, prepared: Sequence[Mapping[str, Any]],
     graphs: list[dict[str, Any]], inputs: Iterable[Mapping[str, Any]], scoring: Scoring,
-    warnings: list[str], used_starts: int,
+    warnings: list[str], used_starts: int, perceived: dict[str, Any] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
-    """The results document: ``params`` record the starts really used (at most the nodes)."""
+    """The results document: ``params`` record the starts really used (at most the nodes);
+    a run with a detector adds ``params.perception`` and its ``perception`` entry."""
     names = scoring.names
-    scenarios_run = [s for s in ("static", *DYNAMIC_SCENARIOS) if any(s in g for g in prepared)]
+    scenarios_run = _scenarios_run(prepared)
     input_entries = [dict(entry) for entry in inputs] or [
         {"path": f"<{scenario} DOM {graph['graph_sha256'][:12]}>", "sha256": sha, "kind": "dom"}
         for graph in graphs
@@ -413,7 +491,7 @@ def _results_document(
     warnings.extend(saturation_warnings(records, graphs))
     for graph in graphs:
         graph["saturated"] = any(w.startswith(f"{graph['name']}: saturated") for w in warnings)
-    return documents.new_document(
+    document = documents.new_document(
         RESULTS_KIND,
         params={
             "agents": names,
@@ -441,6 +519,10 @@ def _results_document(
         warnings=warnings,
         records=records,
     )
+    if perceived is not None:  # a perfect run's document is as it always was
+        document["params"]["perception"] = perceived["mode"]
+        document["perception"] = perceived
+    return document
 
 
 def for_storage(results: Mapping[str, Any]) -> dict[str, Any]:

@@ -16,16 +16,20 @@ from real2sim.evaluate.figures import SCENARIO_TITLES, csr_figure, rcs_figure
 from real2sim.evaluate.paper import PAPER_POLICY_OF, PAPER_SCENARIOS, paper_table
 
 __all__ = [
+    "DETECTION_HEADER",
     "SCENARIO_TITLES",
+    "SIDE_BY_SIDE_HEADER",
     "caption",
     "csr_figure",
     "csv_table",
     "definitions_lines",
+    "detection_rows",
     "inferences_markdown",
     "markdown_table",
     "paper_inferences",
     "rcs_figure",
     "shows_paper_rows",
+    "side_by_side_rows",
     "write_report",
 ]
 
@@ -135,18 +139,114 @@ def caption(results: Mapping[str, Any]) -> str:
         on = f"{tested} other episodes" if tested else "the tested episodes"
         parts.append(f"learned agents: {params['train_steps']:,} MaskablePPO steps on {on}")
     parts.append(f"TA read as {params.get('ta', 'time')}")
+    if "perception" in params:
+        parts.append(PERCEPTION_CAPTIONS[params["perception"]])
     return "; ".join(parts) + "."
 
 
 def definitions_lines(results: Mapping[str, Any]) -> list[str]:
     """SR, TA (the reading shown) and RCS, one line each; a saturated run says so."""
     lines = [SR_LINE, TA_LINES[results["params"].get("ta", "time")], RCS_LINE]
+    perceived = results.get("perception")
+    if perceived:
+        lines.append(
+            f"Perception by the detector: {perceived['rule']}. SR's optimum is "
+            f"{perceived['optimum']}."
+        )
     if any(graph.get("saturated") for graph in results.get("graphs", [])):
         lines.append(
             "Saturated (see the warnings): on these graphs SR, TA and RCS cannot tell the agents "
             "apart; use a larger graph, more objects or a shorter T."
         )
     return lines
+
+
+PERCEPTION_CAPTIONS: dict[str, str] = {
+    "detector": "perception: the capture's detector on the composite views",
+    "both": "perception: perfect in this table, the detector's side by side below it",
+}
+DETECTION_HEADER: tuple[str, ...] = (
+    "object",
+    "composites detected",
+    "rate (%)",
+    "nodes where detected",
+    "nodes without a composite",
+)
+SIDE_BY_SIDE_HEADER: tuple[str, ...] = (
+    "agent",
+    "scenario",
+    "SR perfect",
+    "SR detector",
+    "SR detector of true |O*|",
+    "TA perfect",
+    "TA detector",
+    "found perfect",
+    "found detector",
+    "|O*| perfect",
+    "|O*| detector",
+)
+
+
+SIDE_BY_SIDE_LINE = (
+    "SR and TA (%) by perception. SR detector is against the optimum seen through the detector "
+    "(the table's SR); SR detector of true |O*| divides what was found through it by the "
+    "optimum of the world as it is (end to end); found and |O*| are means per episode."
+)
+
+
+def detection_rows(results: Mapping[str, Any]) -> list[list[str]]:
+    """Per object (per graph when several): its composites the detector found, and where."""
+    entry = results.get("perception") or {}
+    graphs = results.get("graphs", [])
+    rows = []
+    for row in entry.get("objects", []):
+        name = row["object"]
+        if len(graphs) > 1:
+            name = f"{graphs[row['graph']]['name']}: {name}"
+        rate = "-" if row["rate"] is None else f"{100 * row['rate']:.1f}"
+        rows.append(
+            [
+                name,
+                f"{row['detected']}/{row['composites']}",
+                rate,
+                f"{row['nodes_detected']}/{row['nodes']}",
+                ", ".join(row["without_composite"]) or "-",
+            ]
+        )
+    return rows
+
+
+def side_by_side_rows(results: Mapping[str, Any]) -> list[list[str]]:
+    """Per agent and scenario: SR, TA, found and |O*| with perfect perception and the
+    detector's (a ``both`` run; empty otherwise)."""
+    rows = []
+    for row in (results.get("perception") or {}).get("side_by_side", []):
+        values = [row["sr_perfect"], row["sr_detector"], row["sr_detector_true_optimum"]]
+        values += [row[f"ta_{seen_as}"] for seen_as in ("perfect", "detector")]
+        cells = [row["agent"], row["scenario"], *(_fmt(value) for value in values)]
+        for name in ("found", "optimum"):
+            for seen_as in ("perfect", "detector"):
+                value = row[f"{name}_{seen_as}"]
+                cells.append("-" if value is None else f"{value:.2f}")
+        rows.append(cells)
+    return rows
+
+
+def _perception_markdown(results: Mapping[str, Any]) -> list[str]:
+    """The report's Perception section: detection per object, and both runs side by side."""
+    if not results.get("perception"):
+        return []
+    lines = ["", "## Perception", "", _markdown_rows(DETECTION_HEADER, detection_rows(results))]
+    both = side_by_side_rows(results)
+    if both:
+        lines += [SIDE_BY_SIDE_LINE, "", _markdown_rows(SIDE_BY_SIDE_HEADER, both)]
+    return lines
+
+
+def _markdown_rows(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
 
 
 def csv_table(results: Mapping[str, Any]) -> str:
@@ -198,6 +298,7 @@ def _markdown_report(results: Mapping[str, Any], paper_rows: bool | None = None)
             "- Rows 'paper ...' are the paper's Table of navigation results (its ten "
             "Matterport3D scans)."
         )
+    lines += _perception_markdown(results)
     warnings = results.get("warnings", [])
     if warnings:
         lines += ["", "## Warnings", "", *(f"- {warning}" for warning in warnings)]

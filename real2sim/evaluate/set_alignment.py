@@ -85,9 +85,11 @@ def set_alignment(
     trajectory: Sequence[str],
     candidates: Iterable[Sequence[str]] = (),
     budget: int = BUDGET,
+    reference: bool = False,
 ) -> SetAlignment:
     """The exact node-set TA of ``trajectory`` (module docstring); ``candidates`` are optimal
-    trajectories to start from (any that is not optimal is ignored)."""
+    trajectories to start from (any that is not optimal is ignored). ``reference`` runs the
+    former dominance test (the same decisions, slower), kept for tests and benchmarks."""
     dom = search.dom
     if len(trajectory) != search.steps:
         raise InputError(
@@ -104,7 +106,9 @@ def set_alignment(
             best.offer(path, agent_nodes)
     if best.shared == best.size or search.steps == 1:  # nothing can do better
         return best.result(dom.node_ids, 0, exact=True)
-    searcher = _Search(search, optimum, agent_nodes, best, budget)
+    searcher = (_ReferenceSearch if reference else _Search)(
+        search, optimum, agent_nodes, best, budget
+    )
     searcher.run(r)
     return best.result(dom.node_ids, searcher.expansions, exact=not searcher.exhausted)
 
@@ -248,17 +252,46 @@ class _Search:
         self.entries[key] = entry
         return entry
 
-    def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
-        """Cannot beat the incumbent (bound), or another prefix dominates this one: at the same
-        (t, v) it visited a superset of this one's agent nodes and a subset of its others, and
-        found objects at least as good (``d' >= d + |L - L'|``, as in the optimum's search)."""
+    def _cannot_beat(self, t: int, v: int, visited: int) -> bool:
+        """No continuation of a prefix at (t, v) that visited ``visited`` beats the incumbent:
+        at best it visits a new agent node at each remaining step it can reach one."""
         agent_nodes = self.agent_nodes
         shared = (visited & agent_nodes).bit_count()
         size = visited.bit_count()
         reachable = (self.reach[t][v] & agent_nodes & ~visited).bit_count()
         more = min(reachable, self.search.steps - 1 - t)
-        if self.best.beats(shared + more, size + more):
+        return self.best.beats(shared + more, size + more)
+
+    def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
+        """Cannot beat the incumbent (bound), or another prefix dominates this one: at the same
+        (t, v) it visited a superset of this one's agent nodes and a subset of its others, and
+        found objects at least as good (``d' >= d + |L - L'|``, as in the optimum's search)."""
+        if self._cannot_beat(t, v, visited):
             return True
+        agent_nodes = self.agent_nodes
+        live = found & self.search.live(t, v)
+        dead = found.bit_count() - live.bit_count()
+        mine, not_others = visited & agent_nodes, ~visited | agent_nodes
+        entries = self.memo.setdefault((t, v), [])
+        # Entries hold complements (~theirs, ~their_live): one AND per test instead of two
+        # operations on Python's big ints, in the loop that dominates TA-by-set's time.
+        for not_theirs, their_others, not_their_live, their_dead in entries:
+            if mine & not_theirs or their_others & not_others:
+                continue
+            if their_dead >= dead + (live & not_their_live).bit_count():
+                return True
+        if len(entries) < _MEMO_WIDTH:
+            entries.append((~mine, visited & ~agent_nodes, ~live, dead))
+        return False
+
+
+class _ReferenceSearch(_Search):
+    """:class:`_Search` with the former dominance loop (two big-int operations per test)."""
+
+    def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
+        if self._cannot_beat(t, v, visited):
+            return True
+        agent_nodes = self.agent_nodes
         live = found & self.search.live(t, v)
         dead = found.bit_count() - live.bit_count()
         mine, others = visited & agent_nodes, visited & ~agent_nodes

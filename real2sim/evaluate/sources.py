@@ -39,6 +39,8 @@ class EvaluationSources:
     """The scene-graph revision the DOMs were made from, when the workspace records it."""
     names: list[str | None] = field(default_factory=list)
     """Per group, the file name of its first DOM (how a graph without a name is called)."""
+    group_paths: list[list[Path]] = field(default_factory=list)
+    """Per group, its DOM files (in the group's scenario order): where perception looks."""
 
 
 def workspace_of(path: Path) -> workspaces.Workspace | None:
@@ -69,18 +71,27 @@ def _expand(argument: str) -> list[Path]:
     return [path]
 
 
-def _group_names(
+def _group_paths(
     groups: Sequence[Mapping[str, Mapping[str, Any]]],
     documents_read: Sequence[Mapping[str, Any]],
     paths: Sequence[Path],
-) -> list[str | None]:
-    """The file name of each group's first DOM."""
-    names: list[str | None] = []
+) -> list[list[Path]]:
+    """Each group's DOM files, in the group's order (its documents are the ones read)."""
+    found: list[list[Path]] = []
     for group in groups:
-        first = next(iter(group.values()))
-        index = next((i for i, document in enumerate(documents_read) if document is first), None)
-        names.append(paths[index].name if index is not None else None)
-    return names
+        mine = [
+            paths[i]
+            for document in group.values()
+            for i, read in enumerate(documents_read)
+            if read is document
+        ]
+        found.append(mine)
+    return found
+
+
+def _group_names(group_paths: Sequence[Sequence[Path]]) -> list[str | None]:
+    """The file name of each group's first DOM."""
+    return [paths[0].name if paths else None for paths in group_paths]
 
 
 def _graph_label(groups: Sequence[Mapping[str, Mapping[str, Any]]]) -> str:
@@ -121,6 +132,7 @@ def load_from_files(arguments: Sequence[str]) -> EvaluationSources:
     groups = group_doms(loaded, [str(path) for path in paths])
     owners = {ws.root.resolve() for ws in map(workspace_of, paths) if ws is not None}
     workspace = workspaces.Workspace(next(iter(owners))) if len(owners) == 1 else None
+    group_paths = _group_paths(groups, loaded, paths)
     return EvaluationSources(
         groups=groups,
         inputs=[documents.file_input(path, "dom") for path in paths],
@@ -128,7 +140,8 @@ def load_from_files(arguments: Sequence[str]) -> EvaluationSources:
         label=_graph_label(groups),
         paths=paths,
         revision=_revision_of(workspace, paths) if workspace is not None else None,
-        names=_group_names(groups, loaded, paths),
+        names=_group_names(group_paths),
+        group_paths=group_paths,
     )
 
 
@@ -171,6 +184,7 @@ def load_from_workspace(workspace: workspaces.Workspace) -> EvaluationSources:
             warnings.append(f"{path}: T={document['steps']}, not {steps}; left out.")
     chosen = [(path, document) for path, document in chosen if int(document["steps"]) == steps]
     groups = group_doms([d for _, d in chosen], [str(p) for p, _ in chosen])
+    group_paths = _group_paths(groups, [d for _, d in chosen], [p for p, _ in chosen])
     return EvaluationSources(
         groups=groups,
         inputs=[
@@ -182,7 +196,8 @@ def load_from_workspace(workspace: workspaces.Workspace) -> EvaluationSources:
         warnings=warnings,
         paths=[path for path, _ in chosen],
         revision=str(revision),
-        names=_group_names(groups, [d for _, d in chosen], [p for p, _ in chosen]),
+        names=_group_names(group_paths),
+        group_paths=group_paths,
     )
 
 

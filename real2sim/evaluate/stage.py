@@ -12,6 +12,7 @@ so a second run with the same DOMs loads instead of training.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -20,8 +21,9 @@ from typing import Any
 from real2sim import documents, pipeline
 from real2sim import workspace as workspaces
 from real2sim.errors import InputError
-from real2sim.evaluate import policies, protocol, report
+from real2sim.evaluate import perception, policies, protocol, report
 from real2sim.evaluate.agents import LEARNED_AGENTS
+from real2sim.evaluate.block_store import BlockStore
 from real2sim.evaluate.sources import (
     EvaluationSources,
     load,
@@ -53,15 +55,18 @@ def default_output(sources: EvaluationSources, config: protocol.EvaluationConfig
     """``<workspace>/results/<revision>-<key>.results.json``, or ``./<graph>.results.json``."""
     if sources.workspace is None:
         return Path(f"{sources.label}{RESULTS_SUFFIX}")
-    key = documents.sha256_json(
-        {
-            "inputs": [entry["sha256"] for entry in sources.inputs],
-            "agents": [protocol.agent_name(agent) for agent in config.agents],
-            "params": [config.starts, config.episodes, config.seed, config.scenarios],
-            "rules": [config.no_stay, config.train_steps, config.sample_policies],
-            "protocol": [config.protocol, config.static_seed, config.train_episodes, config.ta],
-        }
-    )
+    keyed: dict[str, Any] = {
+        "inputs": [entry["sha256"] for entry in sources.inputs],
+        "agents": [protocol.agent_name(agent) for agent in config.agents],
+        "params": [config.starts, config.episodes, config.seed, config.scenarios],
+        "rules": [config.no_stay, config.train_steps, config.sample_policies],
+        "protocol": [config.protocol, config.static_seed, config.train_episodes, config.ta],
+    }
+    if config.perception != "perfect":  # perfect runs keep the names they always had
+        keyed["perception"] = config.perception
+    if config.n_envs != 1:  # so do one-env runs
+        keyed["n_envs"] = config.n_envs
+    key = documents.sha256_json(keyed)
     return sources.workspace.results_dir / f"{sources.label}-{key[:8]}{RESULTS_SUFFIX}"
 
 
@@ -69,6 +74,12 @@ def default_policy_dir(sources: EvaluationSources, output: Path) -> Path:
     if sources.workspace is not None:
         return sources.workspace.policies_dir
     return output.parent / "policies"
+
+
+def blocks_dir(output: Path) -> Path:
+    """Where a run keeps its finished blocks until its results are written:
+    ``<results stem>.blocks/`` beside the results."""
+    return output.parent / f"{report_stem(output)}.blocks"
 
 
 def report_stem(output: Path) -> str:
@@ -124,7 +135,10 @@ class EvaluateStage:
         protocol.plan(config, self.sources.groups)
         rules = protocol.resolve_rules(config, self.sources.groups)
         learning = _uses_learning(config)
-        return {
+        seen_as = perception.check_perception(config.perception)
+        if seen_as != "perfect":
+            perception.check_sources(self.sources)
+        params = {
             "agents": [protocol.agent_name(agent) for agent in config.agents],
             "starts": config.starts,
             "episodes": config.episodes,
@@ -133,6 +147,7 @@ class EvaluateStage:
             "no_stay": rules.no_stay,
             "trajectories": config.keep_trajectories,
             "learning": [config.train_steps, config.sample_policies, config.threads]
+            + ([config.n_envs] if config.n_envs != 1 else [])  # one env: the key it had
             if learning
             else None,
             "protocol": rules.protocol,
@@ -142,6 +157,9 @@ class EvaluateStage:
             "ta": config.ta,
             "paper_rows": self.paper_rows,
         }
+        if seen_as != "perfect":  # perfect runs keep the key they always had
+            params["perception"] = seen_as
+        return params
 
     def run(
         self,
@@ -150,6 +168,14 @@ class EvaluateStage:
         out_dir: Path,
         progress: pipeline.Progress | None,
     ) -> pipeline.Output:
+        detected, began = None, time.perf_counter()
+        if config.perception != "perfect":
+            if self.log is not None:
+                self.log("perception: the detector on every composite (cached per view)")
+            detected = perception.detect(self.sources, config.perception_model)
+        seconds = time.perf_counter() - began
+        # Each finished block is kept as it finishes, so an interrupted run resumes.
+        store = BlockStore(blocks_dir(self.target))
         results = protocol.run(
             config,
             self.sources.groups,
@@ -158,12 +184,17 @@ class EvaluateStage:
             log=self.log,
             training_progress=self.training_progress,
             names=self.sources.names,
+            perception=detected,
+            store=store,
         )
+        if detected is not None:
+            results["timing"]["perception_seconds"] = round(seconds, 3)
         results["warnings"] = [*self.sources.warnings, *results["warnings"]]
         self.results = results
         written = {"results": documents.write_document(protocol.for_storage(results), self.target)}
         stem = report_stem(self.target)
         written.update(report.write_report(results, self.target.parent, stem, self.paper_rows))
+        store.clear()  # the results document holds the blocks now
         params = results["params"]
         figures = {
             "agents": params["agents"],
@@ -172,6 +203,8 @@ class EvaluateStage:
             "episodes": params["episodes"],
             "records": len(results["records"]),
         }
+        if "perception" in params:
+            figures["perception"] = params["perception"]
         return pipeline.Output(written=written, figures=figures, warnings=results["warnings"])
 
 

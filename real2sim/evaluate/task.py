@@ -10,6 +10,10 @@ The rules (paper, "Task: Multi-Object Finding"), exactly as every module here ap
   ``O(tau, t) = {o : P_o(t) = tau(t)}``, with ``P_o(t) = paths[o][t-1]`` (the DOM's convention).
   The objects at ``r`` at ``t = 1`` count.
 * **Score**: ``|O_tau|`` with ``O_tau = O(tau, 1) | ... | O(tau, T)``, the distinct objects found.
+* **Perception**: a DOM seen through a detector (:meth:`DomView.perceived`) keeps the graph and
+  the true positions, but an object is found at a node only where the detector detects it:
+  ``O(tau, t) = {o : P_o(t) = tau(t) and o is detectable at tau(t)}`` (see
+  :mod:`~real2sim.evaluate.perception`). Finding, observations and the optimum all use it.
 
 Internally nodes are integers (their order in the DOM's ``graph.nodes``) and sets of objects are
 bitsets held in Python ints (bit ``k`` is the ``k``-th object of the DOM's ``objects`` list).
@@ -17,6 +21,7 @@ bitsets held in Python ints (bit ``k`` is the ``k``-th object of the DOM's ``obj
 
 from __future__ import annotations
 
+import copy
 from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -71,6 +76,9 @@ class DomView:
         self.num_episodes: int = len(document["episodes"])
         params = document.get("params", {})
         self.scenario: str = str(params.get("scenario", "unknown"))
+        self.visible: tuple[int, ...] | None = None
+        """Per node index, the bitset of the objects a perception detects there; None: every
+        object at a node is found (perfect perception)."""
         self._episodes: dict[int, Episode] = {}
         self._successors: dict[bool, tuple[tuple[int, ...], ...]] = {}
 
@@ -79,6 +87,16 @@ class DomView:
             f"DomView({self.source!r}, scenario={self.scenario!r}, nodes={len(self.node_ids)}, "
             f"objects={len(self.objects)}, steps={self.steps}, episodes={self.num_episodes})"
         )
+
+    def perceived(self, visible: Sequence[int], source: str) -> DomView:
+        """This DOM as a perception sees it: the same graph, positions and :attr:`sha256` (so
+        policies trained on the DOM are its policies), but object ``k`` is found at node index
+        ``v`` only when bit ``k`` of ``visible[v]`` is set."""
+        view = copy.copy(self)  # shares the graph's tables; episodes are made anew
+        view.visible = tuple(visible)
+        view.source = source
+        view._episodes = {}
+        return view
 
     @cached_property
     def sha256(self) -> str:
@@ -167,7 +185,11 @@ class DomView:
             for t in range(self.steps):
                 positions.append(tuple(self.index[paths[name][t]] for name in self.objects))
             episode = Episode(
-                dom=self, index=index, number=int(entry["episode"]), positions=tuple(positions)
+                dom=self,
+                index=index,
+                number=int(entry["episode"]),
+                positions=tuple(positions),
+                visible=self.visible,
             )
             self._episodes[index] = episode
         return episode
@@ -184,6 +206,8 @@ class Episode:
     """The DOM's ``episode`` field (1-based)."""
     positions: tuple[tuple[int, ...], ...]
     """``positions[t-1][k]``: node index of object ``k`` at timestep ``t``."""
+    visible: tuple[int, ...] | None = None
+    """The DOM's :attr:`DomView.visible`: what can be found at each node (None: all)."""
     _masks: list[tuple[int, ...]] = field(default_factory=list, repr=False)
 
     @property
@@ -196,18 +220,22 @@ class Episode:
 
     @property
     def masks(self) -> list[tuple[int, ...]]:
-        """``masks[t-1][v]``: bitset of the objects at node index ``v`` at timestep ``t``."""
+        """``masks[t-1][v]``: bitset of the objects found at node index ``v`` at timestep ``t``:
+        those there, or with a perception those there that it detects."""
         if not self._masks:
             n = len(self.dom.node_ids)
             for at_t in self.positions:
                 row = [0] * n
                 for k, v in enumerate(at_t):
                     row[v] |= 1 << k
+                if self.visible is not None:
+                    row = [bits & seen for bits, seen in zip(row, self.visible, strict=True)]
                 self._masks.append(tuple(row))
         return self._masks
 
     def objects_at(self, t: int, node: str) -> tuple[str, ...]:
-        """The objects at ``node`` at timestep ``t`` (1-based), in the DOM's object order."""
+        """The objects found at ``node`` at timestep ``t`` (1-based), in the DOM's object order
+        (with a perception: those it detects there)."""
         return self.names(self.masks[t - 1][self.dom.node_index(node)])
 
     def names(self, bits: int) -> tuple[str, ...]:

@@ -26,8 +26,8 @@ class AgentMaker:
     content), so the summary's counts are true."""
 
     config: Any
-    """The run's EvaluationConfig: agents, seed, train_steps, threads, sample_policies and
-    policy_dir are read from it."""
+    """The run's EvaluationConfig: agents, seed, train_steps, threads, n_envs, sample_policies
+    and policy_dir are read from it."""
     rules: protocol_rules.Rules
     log: Callable[[str], None] | None = None
     training_progress: Callable[[str], Callable[[int, int], None]] | None = None
@@ -52,6 +52,25 @@ class AgentMaker:
                 learning = self._training_view(view, document, scenario)
             made.append(self._learned(name, learning, scenario, graph, label))
         return made
+
+    def training_config(self, name: str) -> Any:
+        """The :class:`~real2sim.evaluate.env.TrainingConfig` of learned agent ``name`` in this
+        run (its policy key follows from it and the training view)."""
+        from real2sim.evaluate import env
+
+        config = self.config
+        return env.TrainingConfig(
+            agent=name,
+            steps=config.train_steps,
+            seed=config.seed,
+            no_stay=self.rules.no_stay,
+            threads=config.threads,
+            n_envs=config.n_envs,
+        )
+
+    def training_view(self, view: DomView, document: Mapping[str, Any], scenario: str) -> DomView:
+        """The DOM learned agents train on for the DOM ``view`` (of ``document``)."""
+        return self._training_view(view, document, scenario)[0]
 
     def _training_view(
         self, view: DomView, document: Mapping[str, Any], scenario: str
@@ -84,13 +103,7 @@ class AgentMaker:
         progress, config = self.training_progress, self.config
         policy = env.train_policy(
             training_view,
-            env.TrainingConfig(
-                agent=name,
-                steps=config.train_steps,
-                seed=config.seed,
-                no_stay=self.rules.no_stay,
-                threads=config.threads,
-            ),
+            self.training_config(name),
             directory=config.policy_dir,
             progress=progress(f"training {description}") if progress else None,
         )

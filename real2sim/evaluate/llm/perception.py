@@ -7,7 +7,10 @@ each neighbour ``u`` of the agent's node at timestep ``t``:
 * the static objects of ``u``: the DOM graph node's ``objects`` (YOLO tags from ``tag``, or the
   REVERIE objects of ``import-mp3d``), and
 * the portable objects at ``u`` at ``t`` (the episode's positions: the only thing the agent
-  reads from ``observation.episode``, what the robot would see from where it stands).
+  reads from ``observation.episode``, what the robot would see from where it stands). With
+  ``evaluate --perception detector`` these are the detected ones only: the episode's masks are
+  then what the capture's YOLO finds in ``u``'s composite views (static classes plus detected
+  portable objects, as the paper's prompt lists them; :mod:`real2sim.evaluate.perception`).
 
 Names are shown as people write them: lower case, ``-`` and ``_`` as spaces
 (``water-bottle`` -> ``water bottle``). A node's list keeps at most
@@ -51,7 +54,8 @@ def neighbour_objects(
     observation: Observation, static: Sequence[Sequence[str]]
 ) -> dict[str, tuple[str, ...]]:
     """For each move to an adjacent node (in the order of ``observation.moves``), what is seen
-    there at ``t``: its static objects, then the portable objects present (DOM order)."""
+    there at ``t``: its static objects, then the portable objects found there (DOM order; with
+    a detector, those it detects)."""
     episode = observation.episode
     dom = episode.dom
     masks = episode.masks[observation.t - 1]

@@ -1,0 +1,81 @@
+"""The faster exact TA by node sets (issue 17, item 2) makes the very decisions of the former
+search: the same value, the same aligned trajectory, the same expansions, on random DOMs and on
+a real Matterport3D scan under random transit (skipped without ../shared)."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from real2sim import domify, mp3d
+from real2sim.evaluate import optimum, protocol
+from real2sim.evaluate.set_alignment import set_alignment
+from real2sim.evaluate.task import DomView
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+
+def _same_as_reference(search: optimum.EpisodeSearch, start: str, walk: list[str]) -> None:
+    best = search.optimum(start)
+    by_time = search.alignment(best, walk)
+    fast = set_alignment(search, best, walk, [by_time.trajectory])
+    former = set_alignment(search, best, walk, [by_time.trajectory], reference=True)
+    assert fast == former
+
+
+def _walk(dom: DomView, start: str, rng: random.Random, no_stay: bool) -> list[str]:
+    walk = [start]
+    for _ in range(dom.steps - 1):
+        moves = dom.moves(walk[-1], no_stay)
+        walk.append(moves[rng.randrange(len(moves))])
+    return walk
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10**6), nodes=st.integers(2, 8), steps=st.integers(2, 8))
+def test_the_set_search_decides_as_the_former_one_on_random_doms(
+    seed: int, nodes: int, steps: int
+) -> None:
+    rng = random.Random(seed)
+    edges = [(a, b) for a in range(nodes) for b in range(a + 1, nodes) if rng.random() < 0.4]
+    edges += [(v - 1, v) for v in range(1, nodes)]  # connected, so no_stay always has moves
+    paths = {f"o{k}": [rng.randrange(nodes) for _ in range(steps)] for k in range(6)}
+    document = {
+        "format": "real2sim/dom",
+        "version": 1,
+        "params": {"scenario": "random"},
+        "graph": {
+            "directed": False,
+            "multigraph": False,
+            "graph": {},
+            "nodes": [{"id": str(v)} for v in range(nodes)],
+            "edges": [{"source": str(a), "target": str(b)} for a, b in edges],
+        },
+        "steps": steps,
+        "objects": [{"name": name} for name in paths],
+        "episodes": [
+            {"episode": 1, "seed": 1, "paths": {k: [str(v) for v in p] for k, p in paths.items()}}
+        ],
+    }
+    dom = DomView(document)
+    for no_stay in (False, True):
+        search = optimum.EpisodeSearch(dom.episode(0), no_stay)
+        for start in dom.node_ids[:3]:
+            _same_as_reference(search, start, _walk(dom, start, rng, no_stay))
+
+
+@pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
+def test_the_set_search_decides_as_the_former_one_on_a_matterport_scan() -> None:
+    scans = mp3d.run(mp3d.ImportConfig(connectivity=(SHARED / "data" / "mp3d",)))
+    document = next(scan.document for scan in scans if scan.scan == "8194nk5LbLH")
+    config = domify.DomifyConfig(scenario="random", steps=30, episodes=2, seed=0)
+    dom = DomView(domify.run(config, document).document)
+    rng = random.Random(0)
+    for e in range(dom.num_episodes):
+        search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
+        for start in protocol.choose_starts(dom, 4, 0, no_stay=True):
+            _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True))
