@@ -24,6 +24,7 @@ from real2sim.workspace import OBJECTS_DIRNAME, Revision, Workspace, default_roo
 if TYPE_CHECKING:
     from real2sim.composite import CompositeConfig
     from real2sim.poses import PosesConfig
+    from real2sim.poses.stage import Mapper
     from real2sim.tag import TagConfig
 
 ProgressFor = Callable[[str], Progress]
@@ -54,6 +55,8 @@ class BuildConfig:
     """Recover camera poses with pycolmap (place nodes, link them by covisibility)."""
     require_poses: bool = False
     """Fail instead of going on without poses."""
+    mapper: Mapper = "incremental"
+    """The pose stage's mapper (see PosesConfig.mapper)."""
     require_tags: bool = False
     """Fail instead of going on without object tags."""
     model: str | None = None
@@ -75,7 +78,7 @@ class BuildConfig:
     force: bool = False
     """Redo every stage even when its inputs did not change."""
     poses_config: PosesConfig | None = None
-    """The pose stage's full config (default: PosesConfig())."""
+    """The pose stage's full config (default: PosesConfig(mapper=mapper))."""
     tag_config: TagConfig | None = None
     """The tag stage's full config (default: TagConfig(model=model, device=device))."""
     domify_config: DomifyConfig | None = None
@@ -263,9 +266,10 @@ def composite_object(
         inputs["detections"] = pipeline.workspace_input(workspace, detections, "detections")
     else:
         warnings.append(
-            f"revision {parent.id} is not tagged: no support surfaces are known, so the "
-            f"{name} goes on the lower part of each view, and the capture's own views cannot "
-            "give a cutout. Run 'real2sim tag' first for both."
+            f"revision {parent.id} is not tagged: no support surfaces are known, so only "
+            "planes fitted to the poses' points hold the "
+            f"{name} (the lower part of each view only with --anywhere), and the capture's own "
+            "views cannot give a cutout. Run 'real2sim tag' first for both."
         )
     poses = workspace.output_in_chain(parent, "poses")
     if poses is not None:
@@ -382,11 +386,13 @@ def _build_stages(
     reports.append(step.report)
     revision = _revision(step)
     if config.poses or config.require_poses:
+        from real2sim import poses
+
         try:
             step = recover_poses(
                 workspace,
                 revision,
-                config.poses_config,
+                config.poses_config or poses.PosesConfig(mapper=config.mapper),
                 required=config.require_poses,
                 progress=bar("poses"),
                 force=config.force,
@@ -405,9 +411,24 @@ def _build_stages(
     step = _tag_for_build(workspace, revision, tag_config, config, bar("tag"))
     revision = _revision(step, revision)
     reports.append(step.report)
-    workspace.set_head(revision)
-    step = domify_revision(workspace, revision, _domify_config(config), force=config.force)
+    head = settle_head(workspace, revision, config.force)
+    step = domify_revision(workspace, head, _domify_config(config), force=config.force)
+    if head != revision:  # said, so that a kept head is never a surprise
+        kept = f"of head {head.id}, made on top of {revision.id}"
+        step.report.detail = "; ".join(part for part in (step.report.detail, kept) if part)
     reports.append(step.report)
+
+
+def settle_head(workspace: Workspace, built: Revision, force: bool = False) -> Revision:
+    """Where a build leaves ``head``, and the revision it domifies: ``built`` (the revision its
+    stages ended on), unless ``head`` is already a newer revision made on top of it (a
+    composite): a later build keeps that one, so the composites stay in what later commands
+    read. ``force`` (a build redone from scratch) always ends on ``built``."""
+    head = workspace.head()
+    if not force and head is not None and workspace.descends_from(head, built):
+        return head
+    workspace.set_head(built)
+    return built
 
 
 def _drop_chain_warning(ingest_report: StageReport) -> None:

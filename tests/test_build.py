@@ -201,6 +201,7 @@ def test_the_three_commands_from_one_directory(
     monkeypatch.chdir(tmp_path)
 
     assert_ok(invoke("build", "./lab_photos"))
+    # Untagged here (no model in CI): the toothbrush rests on the sink its capture.yaml marks.
     composite = invoke("composite", "--object", "toothbrush")
     assert_ok(composite)
     assert "toothbrush" in composite.output
@@ -253,7 +254,8 @@ def test_composite_finds_the_workspace_and_the_bundled_cutout(
     result = invoke("composite", "--object", "toothbrush", "--json")
     assert_ok(result)
     # The example is untagged here (no model in CI): the cutout comes from its
-    # objects/toothbrush/ folder and the warning says what tagging would add.
+    # objects/toothbrush/ folder, the support is the sink its capture.yaml marks, and the
+    # warning says what tagging would add.
     assert "is not tagged" in result.stderr.replace("\n", " ")
     summary = json.loads(result.stdout)
     assert summary["stages"][0]["status"] == "done"
@@ -261,7 +263,9 @@ def test_composite_finds_the_workspace_and_the_bundled_cutout(
     assert summary["stages"][0]["figures"]["composites"] == 2
     workspace = photos / WORKSPACE
     # One folder per run, named by its key: an older run's files are never overwritten.
-    assert len(list((workspace / "composites" / "toothbrush").glob("*/data.yaml"))) == 1
+    (record,) = (workspace / "composites" / "toothbrush").glob("*/composites.json")
+    supports = [c["placement"]["support"] for c in json.loads(record.read_text())["composites"]]
+    assert all(s["source"] == "manifest" and s["class"] == "sink" for s in supports), supports
     assert index_of(workspace)["head"] == "r0002-composite"
     assert originals(photos) == before
     # Nothing changed: the same revision again, no new one.
@@ -271,8 +275,48 @@ def test_composite_finds_the_workspace_and_the_bundled_cutout(
         "r0001-ingest",
         "r0002-composite",
     ]
+    # The lab without its marked supports: every view is skipped and counted, and the error
+    # says how to get supports, or to ask for the lower part.
+    bare = copy_lab(tmp_path / "unmarked" / "lab_photos")
+    manifest = bare / "capture.yaml"
+    manifest.write_text(manifest.read_text().split("\nsupports:")[0] + "\n", encoding="utf-8")
+    assert_ok(invoke("build", bare))
+    workspace_option = ("--workspace", bare / WORKSPACE)
+    assert_cli_error(
+        invoke("composite", "--object", "toothbrush", *workspace_option),
+        "2 show nothing it can rest on",
+        "supports:",
+        "--anywhere",
+    )
+    lower = invoke("composite", "--object", "toothbrush", "--anywhere", *workspace_option)
+    assert_ok(lower)
     # An object with no cutout anywhere: exit 1 and the three ways to give one.
     assert_cli_error(invoke("composite", "--object", "mug"), "--cutout")
+
+
+def test_a_later_build_keeps_head_on_the_newer_composite_revision(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A build after ``composite`` finds its stages unchanged: head stays on the composite
+    revision made on top of them (it used to go back to the build's own revision), the build
+    says so, and its DOM is of that revision; ``--force`` ends on the build's own revision."""
+    photos = copy_lab(tmp_path / "lab_photos")
+    monkeypatch.chdir(tmp_path)
+    build_json("lab_photos")
+    assert_ok(invoke("composite", "--object", "toothbrush"))
+    workspace = photos / WORKSPACE
+    assert index_of(workspace)["head"] == "r0002-composite"
+
+    again = build_json("lab_photos")
+    index = index_of(workspace)
+    assert index["head"] == "r0002-composite"
+    assert [r["id"] for r in index["revisions"]] == ["r0001-ingest", "r0002-composite"]
+    assert (
+        "of head r0002-composite, made on top of r0001-ingest" in stage(again, "domify")["detail"]
+    )
+    assert index["doms"][-1]["revision"] == "r0002-composite"
+    assert_ok(invoke("build", "lab_photos", "--force"))
+    assert index_of(workspace)["head"] != "r0002-composite"
 
 
 # --------------------------------------------------------------------------- resumable
