@@ -214,6 +214,8 @@ def _options(args: argparse.Namespace) -> dict:
         "sample_policies": args.sample_policies,
         "protocol": args.protocol,
         "static_seed": args.static_seed,
+        "workers": args.workers,
+        "executor": args.executor,
     }
 
 
@@ -401,6 +403,8 @@ def main() -> None:
     parser.add_argument(
         "--denominators", action="store_true", help="SR against bounded searches (random, oracle)"
     )
+    parser.add_argument("--workers", type=int, default=1, help="processes per scan's work plan")
+    parser.add_argument("--executor", default="local", help="local or ray")
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument("--skip-table", action="store_true")
     parser.add_argument("--skip-limits", action="store_true")

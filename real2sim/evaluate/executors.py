@@ -88,13 +88,22 @@ def _failure(unit: Unit, problem: BaseException, attempts: int) -> Real2SimError
     )
 
 
-class InProcess:
-    """Every unit in this process, in order (the serial run)."""
+class _Executor:
+    """What every executor has: a name for messages, its retries, run() and close()."""
 
-    name = "serial"
+    name = "executor"
 
     def __init__(self, retries: int = DEFAULT_RETRIES) -> None:
         self.retries = retries
+
+    def close(self) -> None:
+        """Let go of what the executor started (nothing, unless it started Ray)."""
+
+
+class InProcess(_Executor):
+    """Every unit in this process, in order (the serial run)."""
+
+    name = "serial"
 
     def run(
         self,
@@ -116,18 +125,15 @@ class InProcess:
             if on_done is not None:
                 on_done(index + 1, len(units))
 
-    def close(self) -> None:
-        pass
 
-
-class LocalProcesses:
+class LocalProcesses(_Executor):
     """``workers`` spawned processes of this machine."""
 
     name = "local processes"
 
     def __init__(self, workers: int, retries: int = DEFAULT_RETRIES) -> None:
+        super().__init__(retries)
         self.workers = workers
-        self.retries = retries
 
     def run(
         self,
@@ -186,11 +192,8 @@ class LocalProcesses:
             raise _failure(unit, problem, attempts[index]) from problem
         queue.append(index)
 
-    def close(self) -> None:
-        pass
 
-
-class RayExecutor:
+class RayExecutor(_Executor):
     """Ray tasks on the cluster at ``address`` (or a local instance of ``workers`` CPUs)."""
 
     name = "ray"
@@ -198,9 +201,9 @@ class RayExecutor:
     def __init__(
         self, address: str | None, workers: int | None, retries: int = DEFAULT_RETRIES
     ) -> None:
+        super().__init__(retries)
         self.ray = ray_module()
         self.address = address
-        self.retries = retries
         self._started = False
         if not self.ray.is_initialized():
             options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
