@@ -345,5 +345,8 @@ def test_an_mp4_needs_imageio_and_says_so(office: dict[str, Any], tmp_path: Path
         assert done.returncode == 1 and "--mp4 needs imageio with ffmpeg" in line, line
         assert not target.exists()
     else:
+        import imageio.v3 as iio
+
         assert done.returncode == 0, done.stderr
-        assert target.stat().st_size > 0
+        frames = iio.imread(target, plugin="pyav" if importlib.util.find_spec("av") else None)
+        assert len(frames) == STEPS and frames.shape[-1] == 3  # t = 1..T, RGB
