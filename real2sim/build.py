@@ -266,10 +266,10 @@ def composite_object(
         inputs["detections"] = pipeline.workspace_input(workspace, detections, "detections")
     else:
         warnings.append(
-            f"revision {parent.id} is not tagged: no support surfaces are known, so only "
-            "planes fitted to the poses' points hold the "
-            f"{name} (the lower part of each view only with --anywhere), and the capture's own "
-            "views cannot give a cutout. Run 'real2sim tag' first for both."
+            f"revision {parent.id} is not tagged: no detected support is known, so only the "
+            "supports marked in the capture manifest and planes fitted to the poses' points "
+            f"hold the {name} (the lower part of each view only with --anywhere), and the "
+            "capture's own views cannot give a cutout. Run 'real2sim tag' first for both."
         )
     poses = workspace.output_in_chain(parent, "poses")
     if poses is not None:

@@ -48,9 +48,17 @@ _SUFFIX_SYNTAX: dict[str, Syntax] = {".json": "json", ".toml": "toml"}
 
 
 def field_path(parts: Iterable[Any]) -> str:
-    """``("nodes", "desk", "images", 0)`` -> ``nodes.desk.images[0]``; () -> ``(top level)``."""
-    parts = tuple(parts)
+    """``("nodes", "desk", "images", 0)`` -> ``nodes.desk.images[0]``; () -> ``(top level)``.
+    A key holding a control character is spelled with escapes (``a\\nb``), so that a message
+    stays on one line."""
+    parts = tuple(_escaped(part) for part in parts)
     return field_name(parts) if parts else "(top level)"
+
+
+def _escaped(part: Any) -> Any:
+    if isinstance(part, str) and not part.isprintable():
+        return part.encode("unicode_escape").decode("ascii")
+    return part
 
 
 def read_user_file(

@@ -888,7 +888,16 @@ def test_bad_option_values_on_the_command_line(tmp_path: Path) -> None:
         line = " ".join(done.stderr.split())
         assert message in line and len(line) < 600, line
     # The lab's toothbrush lives in the bathroom: only that node gets composites. The lab is
-    # untagged here: no support is known, so its views are skipped unless --anywhere.
+    # untagged here: without the supports its capture.yaml marks, no support is known, so its
+    # views are skipped unless --anywhere.
+    manifest = tmp_path / "lab" / "capture.yaml"
+    marked = manifest.read_text()
+    manifest.write_text(marked.split("\nsupports:")[0] + "\n", encoding="utf-8")
+    rebuilt = subprocess.run(
+        [*command, "build", "lab"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        env=environment,
+    )  # fmt: skip
+    assert rebuilt.returncode == 0, rebuilt.stderr
     done = subprocess.run(
         [*command, "composite", "--object", "toothbrush"],
         cwd=tmp_path,
@@ -899,8 +908,14 @@ def test_bad_option_values_on_the_command_line(tmp_path: Path) -> None:
     )
     line = " ".join(done.stderr.split())
     assert done.returncode == 1 and "bathroom: 2 no support" in line and "--anywhere" in line
+    manifest.write_text(marked, encoding="utf-8")  # the sink marked again: it holds the brush
+    rebuilt = subprocess.run(
+        [*command, "build", "lab"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+        env=environment,
+    )  # fmt: skip
+    assert rebuilt.returncode == 0, rebuilt.stderr
     done = subprocess.run(
-        [*command, "composite", "--object", "toothbrush", "--anywhere", "--json"],
+        [*command, "composite", "--object", "toothbrush", "--json"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
@@ -913,4 +928,5 @@ def test_bad_option_values_on_the_command_line(tmp_path: Path) -> None:
     )
     made = json.loads(record.read_text())
     assert {r["node"] for r in made["composites"]} == {"bathroom"}
+    assert {r["placement"]["support"]["source"] for r in made["composites"]} == {"manifest"}
     assert isinstance(made["warnings"], list)

@@ -1,7 +1,7 @@
 """Hostile capture manifests: alias bombs, NaN and infinite distances, keys given twice, huge
-integers, deep nesting, huge values in messages. Each is refused in a moment, in one line that
-names the file and the field, before a workspace is made; fuzzed manifests give a manifest or
-a real2sim error, never another exception."""
+integers, deep nesting, huge values in messages, supports that are no box or in no photo. Each
+is refused in a moment, in one line that names the file and the field, before a workspace is
+made; fuzzed manifests give a manifest or a real2sim error, never another exception."""
 
 from __future__ import annotations
 
@@ -115,6 +115,81 @@ REFUSED = {
         '{"nodes": {"a": {"images": ["one.jpg"], "room": "Office", "room": "Gym"}}}',
         ["capture.json: field 'nodes.a.room': the key 'room' is given twice"],
     ),
+    # Supports marked in the photos (one.jpg and two.jpg are 64x48).
+    "support in a file not a photo of the capture": (
+        "capture.yaml",
+        "supports:\n  capture.yaml:\n    - {class: counter, box: [0, 0, 10, 10]}\n",
+        ["capture.yaml: field 'supports.capture.yaml': 'capture.yaml' is not one of the capture's"],
+    ),
+    "support in a photo outside the folder": (
+        "capture.yaml",
+        "supports:\n  ../one.jpg:\n    - {class: counter, box: [0, 0, 10, 10]}\n",
+        ["field 'supports.../one.jpg': '../one.jpg' is not inside the photo folder"],
+    ),
+    "support in the photo folder itself": (
+        "capture.yaml",
+        "supports:\n  .:\n    - {class: counter, box: [0, 0, 10, 10]}\n",
+        ["field 'supports..': '.' is not inside the photo folder"],
+    ),
+    "support box outside the photo": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: counter, box: [0, 0, 100, 10]}\n",
+        [
+            "capture.yaml: field 'supports.one.jpg[0].box': [0, 0, 100, 10] is outside the photo",
+            "(64x48 pixels, upright)",
+            "x within 0..64 and y within 0..48",
+        ],
+    ),
+    "support box upside down": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: shelf, box: [10, 20, 30, 5]}\n",
+        ["field 'supports.one.jpg[0].box': [10, 20, 30, 5] is not a box", "0 <= y0 < y1"],
+    ),
+    "support box of three numbers": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: shelf, box: [1, 2, 3]}\n",
+        ["field 'supports.one.jpg[0].box': [1, 2, 3] is too short", "four numbers [x0, y0"],
+    ),
+    "negative support box": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: shelf, box: [-1, 2, 3, 4]}\n",
+        ["field 'supports.one.jpg[0].box[0]': -1 is less than the minimum of 0"],
+    ),
+    "NaN in a support box": (
+        "capture.json",
+        '{"supports": {"one.jpg": [{"class": "shelf", "box": [0, NaN, 1, 1]}]}}',
+        ["capture.json: field 'supports.one.jpg[0].box[1]'", "nan is not a number"],
+    ),
+    "text in a support box": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: shelf, box: [0, '1', 2, 3]}\n",
+        ["field 'supports.one.jpg[0].box[1]': '1' is not of type 'number'", "four numbers"],
+    ),
+    "blank support class": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: '  ', box: [0, 0, 10, 10]}\n",
+        ["field 'supports.one.jpg[0].class': the class is blank; name the support"],
+    ),
+    "support without a class": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {box: [0, 0, 10, 10]}\n",
+        ["field 'supports.one.jpg[0]': 'class' is a required property"],
+    ),
+    "huge support class": (
+        "capture.yaml",
+        "supports:\n  one.jpg:\n    - {class: " + "x" * 100_000 + ", box: [0, 0, 1, 1]}\n",
+        ["field 'supports.one.jpg[0].class': 'xxxx", "is not a support class", "1 to 100"],
+    ),
+    "photo named twice in supports": (
+        "capture.yaml",
+        "supports:\n  one.jpg: []\n  ./one.jpg:\n    - {class: shelf, box: [0, 0, 1, 1]}\n",
+        ["field 'supports../one.jpg': names the photo 'one.jpg' a second time"],
+    ),
+    "supports not a mapping": (
+        "capture.yaml",
+        "supports: [one.jpg]\n",
+        ["capture.yaml: field 'supports': ['one.jpg'] is not of type 'object'"],
+    ),
 }
 
 
@@ -189,6 +264,7 @@ def test_a_manifest_larger_than_a_hand_written_one_is_refused(tmp_path: Path) ->
 # --------------------------------------------------------------------------- fuzzing
 
 KEYS = ["nodes", "edges", "scale", "images", "room", "source", "target", "distance", "between"]
+KEYS += ["supports", "class", "box", "one.jpg"]
 json_values = st.recursive(
     st.none()
     | st.booleans()
@@ -215,6 +291,12 @@ def assert_valid_manifest(manifest: dict[str, Any]) -> None:
         assert edge["distance"] is None or edge["distance"] >= 0
     if "scale" in manifest:
         assert manifest["scale"]["distance"] > 0
+    for view, marks in manifest.get("supports", {}).items():
+        assert isinstance(view, str) and view
+        for mark in marks:
+            assert mark["class"] == mark["class"].strip() != ""
+            x0, y0, x1, y1 = mark["box"]
+            assert 0 <= x0 < x1 and 0 <= y0 < y1
 
 
 def read_or_refuse(manifest: Path) -> None:
@@ -262,6 +344,33 @@ def test_fuzzed_manifest_shapes_give_a_manifest_or_a_real2sim_error(
 ) -> None:
     manifest = tmp_path / "capture.yaml"
     manifest.write_text(yaml.safe_dump({"nodes": nodes, "edges": edges}), encoding="utf-8")
+    read_or_refuse(manifest)
+
+
+@FUZZ
+@given(
+    supports=st.dictionaries(
+        st.sampled_from(["one.jpg", "a/two.jpg", "../x.jpg", ""]) | st.integers(0, 3),
+        st.lists(
+            st.fixed_dictionaries(
+                {},
+                optional={
+                    "class": json_values | st.sampled_from(["counter", " ", "dining table"]),
+                    "box": json_values
+                    | st.lists(st.floats(allow_nan=True) | st.integers(-5, 80), max_size=5),
+                },
+            ),
+            max_size=3,
+        )
+        | json_values,
+        max_size=3,
+    )
+)
+def test_fuzzed_supports_give_a_manifest_or_a_real2sim_error(
+    tmp_path: Path, supports: dict[Any, Any]
+) -> None:
+    manifest = tmp_path / "capture.yaml"
+    manifest.write_text(yaml.safe_dump({"supports": supports}), encoding="utf-8")
     read_or_refuse(manifest)
 
 

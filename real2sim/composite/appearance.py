@@ -70,7 +70,9 @@ def feather(alpha: np.ndarray, size: int) -> np.ndarray:
 
     hard: np.ndarray = alpha.astype(np.float32) / 255.0
     if min(alpha.shape) > 6:
-        hard = cv2.erode(hard, np.ones((3, 3), np.uint8))
+        eroded = cv2.erode(hard, np.ones((3, 3), np.uint8))
+        if eroded.sum() >= 0.5 * hard.sum():  # not a thin object eroded away
+            hard = eroded
     sigma = max(0.7, 0.012 * size)
     return cv2.GaussianBlur(hard, (0, 0), sigma)
 

@@ -154,7 +154,8 @@ def _warn(
         )
         warnings.append(
             f"{unsupported} view(s) show nothing the {name} can rest on (none of "
-            f"{', '.join(setting.preferences) or 'no support class'} was detected"
+            f"{', '.join(setting.preferences) or 'no support class'} was detected or marked "
+            "in the capture manifest"
             f"{', no plane was fitted' if setting.scene is not None else ''}): skipped"
             f"{'; ' + hint if hint else ''}."
         )

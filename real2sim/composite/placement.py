@@ -1,5 +1,5 @@
-"""Where a pasted object can rest and how big it is there: the view's supports (a detected
-table, a fitted plane), the object's size on each, and a free place on it."""
+"""Where a pasted object can rest and how big it is there: the view's supports (a detected or
+marked table, a fitted plane), the object's size on each, and a free place on it."""
 
 from __future__ import annotations
 
@@ -61,8 +61,9 @@ class Placement:
     box: Box
     """Where the transformed cutout's rectangle goes (x1, y1, x2, y2, exclusive ends)."""
     support: dict[str, Any] | None
-    """What the object stands on: a detection (kind, class, confidence, box, band) or a
-    plane (kind, inliers, normal, height_below_camera); None on the lower part."""
+    """What the object stands on: a detection (kind, class, confidence, box, band; a support
+    marked in the capture manifest also has ``source: "manifest"``) or a plane (kind, inliers,
+    normal, height_below_camera); None on the lower part."""
     size_from: str
     """"support", "capture", "focal" or "nominal": what set the size."""
     pixels_per_metre: float | None
@@ -77,11 +78,11 @@ def choose_supports(
     anywhere: bool,
 ) -> list[Support]:  # fmt: skip
     """What the object may stand on in ``view``, best first: the largest box of each preferred
-    class the view shows (in preference order), the fitted plane, and, only with ``anywhere``,
-    the lower part of the image."""
+    class the view shows (in preference order; detected, or marked in the capture manifest),
+    the fitted plane, and, only with ``anywhere``, the lower part of the image."""
     supports: list[Support] = []
     for wanted in preferences:
-        found = [d for d in view.detections if class_name(d["class"]) == class_name(wanted)]
+        found = [d for d in view.boxes() if class_name(d["class"]) == class_name(wanted)]
         if found:
             largest = max(found, key=lambda d: (_area(d["box"]), d["confidence"]))
             supports.append(Support("detection", detection=largest))
@@ -148,13 +149,13 @@ def _focal_pixels(view: View, poses: Mapping[str, Any] | None) -> float | None:
 def obstacles(
     view: View, canvas_shape: tuple[int, int], support: Support, avoid: Sequence[Sequence[float]]
 ) -> list[list[float]]:
-    """The boxes (canvas pixels) a paste on ``support`` must not touch: every detection but
-    the support itself (on a plane: but the tables and beds it may be the top of), and
-    ``avoid`` (objects pasted before it)."""
+    """The boxes (canvas pixels) a paste on ``support`` must not touch: every detection and
+    marked support but the support itself (on a plane: but the tables and beds it may be the
+    top of), and ``avoid`` (objects pasted before it)."""
     height, width = canvas_shape
     sx, sy = width / view.width, height / view.height
     boxes = [list(map(float, box)) for box in avoid]
-    for d in view.detections:
+    for d in view.boxes():
         if d is support.detection:
             continue
         if support.kind == "plane" and class_name(d["class"]) in _SURFACE_CLASSES:
@@ -185,10 +186,13 @@ def detection_record(
     support: Mapping[str, Any], view: View, canvas_shape: tuple[int, int]
 ) -> dict[str, Any]:
     """What the record says of the detection the object stands on, with the band (canvas
-    pixels) its base was put in."""
+    pixels) its base was put in; a support marked in the capture manifest says so (``source:
+    "manifest"``)."""
     top, bottom = _band(support, view, canvas_shape)
+    marked = {"source": support["source"]} if "source" in support else {}
     return {
         "kind": "detection",
+        **marked,
         "class": support["class"],
         "confidence": support["confidence"],
         "box": round_box(support["box"]),
@@ -392,7 +396,7 @@ def _clear_of_surfaces(box: Box, view: View, canvas_shape: tuple[int, int]) -> b
     height, width = canvas_shape
     sx, sy = width / view.width, height / view.height
     base_x, base_y = (box[0] + box[2]) / 2, box[3]
-    for d in view.detections:
+    for d in view.boxes():
         if class_name(d["class"]) not in _SURFACE_CLASSES:
             continue
         x1, y1, x2, y2 = d["box"][0] * sx, d["box"][1] * sy, d["box"][2] * sx, d["box"][3] * sy

@@ -218,7 +218,8 @@ def _none_made(name: str, skips: Skips, setting: Setting, untagged: bool) -> Inp
     summary = skips.summary()
     hint = "" if setting.anywhere else " give --anywhere to use the lower part of the image,"
     known = (
-        " The graph is not tagged, so no table or other support is known: run 'real2sim tag'."
+        " The graph is not tagged, so no table or other support is known but those marked in "
+        "the capture manifest: run 'real2sim tag'."
         if untagged
         else ""
     )
@@ -234,7 +235,8 @@ def _none_made(name: str, skips: Skips, setting: Setting, untagged: bool) -> Inp
         f"free place on their support and {summary['upscale']} would enlarge its picture too "
         f"much (more than {MAX_UPSCALE:g}x; by node: {_per_node(skips)}).{known} Photograph a "
         f"table or the floor it can stand on (or run 'real2sim build --poses' for fitted "
-        f"planes),{hint} or name other --nodes."
+        f"planes), mark the surface it rests on in the capture manifest (supports:, see "
+        f"docs/ingest.md),{hint} or name other --nodes."
     )
 
 

@@ -1,10 +1,11 @@
-"""The real views of the graph's nodes: the photos to paste into, their detections and pixels."""
+"""The real views of the graph's nodes: the photos to paste into, their detections, the supports
+marked in them, their pixels."""
 
 from __future__ import annotations
 
 import contextlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -20,9 +21,14 @@ if TYPE_CHECKING:
     import numpy as np
 
 
+MARKED_CONFIDENCE = 1.0
+"""The confidence a support marked in the capture manifest is used with: the user saw it."""
+
+
 @dataclass
 class View:
-    """One real view of a node: its graph entry, its detections, where its pixels are."""
+    """One real view of a node: its graph entry, its detections, the supports marked in it,
+    where its pixels are."""
 
     node: str
     entry: dict[str, Any]
@@ -32,6 +38,10 @@ class View:
     """Width of the original photo (the detections' pixels)."""
     height: int
     detections: list[dict[str, Any]]
+    """What the detector found in it (the tag stage's detections), in original pixels."""
+    marked: list[dict[str, Any]] = field(default_factory=list)
+    """The supports the capture manifest marks in it, as detections of their class (confidence
+    1, ``source: "manifest"``): never detections for rooms or node objects, never cutouts."""
     pixels: np.ndarray | None = None
     read_from: str = ""
     """"original" or "working": which picture ``pixels`` came from."""
@@ -43,6 +53,24 @@ class View:
     """The support plane fitted to the points the view sees (with poses)."""
     plane_fitted: bool = False
     """Whether ``plane`` was looked for already (it may be None: no plane found)."""
+
+    def boxes(self) -> list[dict[str, Any]]:
+        """What the view is known to show, to rest on or to keep clear of: its detections,
+        then the supports marked in it."""
+        return [*self.detections, *self.marked]
+
+
+def marked_supports(entry: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The supports the capture manifest marks in a graph image entry, as detections."""
+    return [
+        {
+            "class": str(mark["class"]),
+            "confidence": MARKED_CONFIDENCE,
+            "box": [float(value) for value in mark["box"]],
+            "source": "manifest",
+        }
+        for mark in entry.get("supports") or ()
+    ]
 
 
 def _chosen_nodes(node_ids: list[str], wanted: Sequence[str] | None) -> set[str]:
@@ -66,7 +94,8 @@ def collect_views(
     wanted: Sequence[str] | None,
     warnings: list[str],
 ) -> dict[str, list[View]]:
-    """The real (not synthetic) views of each chosen node, with their detections."""
+    """The real (not synthetic) views of each chosen node, with their detections and the
+    supports the graph's image entries mark (those of an untagged graph too)."""
     records: dict[tuple[str, str], Mapping[str, Any]] = {}
     for record in detections.get("images", []):
         records[(str(record["node"]), str(record["path"]))] = record
@@ -104,6 +133,7 @@ def collect_views(
                     width=width,
                     height=height,
                     detections=list(record["detections"]) if record is not None else [],
+                    marked=marked_supports(entry),
                 )
             )
     return views

@@ -1,4 +1,5 @@
-"""The capture document's parts: images without duplicates, nodes, edges, scale; its scene graph."""
+"""The capture document's parts: images without duplicates, nodes, edges, scale, marked
+supports; its scene graph."""
 
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ from typing import Any
 from real2sim import documents
 from real2sim.errors import InputError
 from real2sim.ingest.examine import Outcome
-from real2sim.ingest.names import natural_key, node_id_of, plural
+from real2sim.ingest.names import inside, natural_key, node_id_of, path_key, plural
 from real2sim.ingest.rejections import DUPLICATE_PREFIX, Reason, rejection_entry
 from real2sim.ingest.walk import Plan
+from real2sim.strict_json import shown
+from real2sim.userfiles import field_path
 
 
 def keep_first_copies(
@@ -149,6 +152,73 @@ def capture_scale(
     return {"between": between, "distance": manifest["scale"]["distance"], "unit": "m"}
 
 
+def capture_supports(
+    manifest: Mapping[str, Any] | None,
+    photos: str,
+    images: Mapping[str, Any],
+    rejected: Mapping[str, Any],
+    warn: list[str],
+) -> dict[str, list[dict[str, Any]]] | None:
+    """The supports the manifest marks, by photo path (sorted), each with ``source:
+    "manifest"``; None when it marks none. A photo must be one of the capture's, a box inside
+    it; the supports of a rejected or missing photo are left out with a warning."""
+    if manifest is None or "supports" not in manifest:
+        return None
+    file = manifest["file"]
+    base = os.path.dirname(os.path.abspath(file))
+    marked: dict[str, list[dict[str, Any]]] = {}
+    for view, marks in manifest["supports"].items():
+        where = f"{file}: field '{field_path(('supports', view))}'"
+        relative = _photo_of(where, view, base, photos)
+        if relative in rejected:
+            reason = rejected[relative]["reason"]
+            warn.append(f"{where}: {shown(view)} was rejected ({reason}); its supports are unused.")
+            continue
+        if not os.path.lexists(os.path.join(photos, relative)):  # a photo since removed
+            warn.append(
+                f"{where}: {shown(view)}: no such photo, so its supports are unused; remove them "
+                "from the manifest."
+            )
+            continue
+        if relative not in images:
+            raise InputError(
+                f"{where}: {shown(view)} is not one of the capture's photos; give the path of a "
+                "photo of the capture, relative to the manifest (e.g. bathroom/view_1.jpg)."
+            )
+        if relative in marked:
+            raise InputError(f"{where}: names the photo {shown(relative)} a second time.")
+        _check_boxes(file, view, marks, images[relative])
+        marked[relative] = [{**mark, "source": "manifest"} for mark in marks]
+    return {path: marked[path] for path in sorted(marked, key=path_key)}
+
+
+def _check_boxes(
+    file: str, view: str, marks: Sequence[Mapping[str, Any]], record: Mapping[str, Any]
+) -> None:
+    """InputError for the first box of ``marks`` that reaches past its photo's edge."""
+    width, height = record["width"], record["height"]
+    for index, mark in enumerate(marks):
+        _, _, x1, y1 = mark["box"]
+        if x1 > width or y1 > height:
+            box = ", ".join(f"{value:g}" for value in mark["box"])
+            raise InputError(
+                f"{file}: field '{field_path(('supports', view, index, 'box'))}': [{box}] is "
+                f"outside the photo ({width}x{height} pixels, upright); give pixels of the "
+                f"original photo, x within 0..{width} and y within 0..{height}."
+            )
+
+
+def _photo_of(where: str, view: str, base: str, photos: str) -> str:
+    """``view`` (relative to the manifest's folder ``base``) as a path in the photo folder."""
+    absolute = os.path.normpath(os.path.join(base, view))
+    if os.path.isabs(view) or not inside(absolute, photos) or absolute == photos:
+        raise InputError(
+            f"{where}: {shown(view)} is not inside the photo folder {photos}; name a photo of "
+            "the capture, relative to the manifest."
+        )
+    return Path(os.path.relpath(absolute, photos)).as_posix()
+
+
 def no_usable_image_message(photos: str, plan: Plan, rejected: Sequence[Mapping[str, Any]]) -> str:
     """The message for a capture without a single usable image: what was found instead."""
     reasons = Counter(
@@ -170,13 +240,15 @@ def no_usable_image_message(photos: str, plan: Plan, rejected: Sequence[Mapping[
 def scene_graph_data(capture: Mapping[str, Any]) -> dict[str, Any]:
     """The capture as networkx node-link data (``edges="edges"``), for a scene graph's "graph".
 
-    Nodes carry their room and images (path, sha256, working copy), and no position. An edge
-    without a known distance gets 1.0 and ``estimated: true``; ``distance_unit`` is "m" only
-    when every edge has a known distance (the manifest's, in metres).
+    Nodes carry their room and images (path, sha256, working copy, and the supports the
+    manifest marks in it, when it marks any), and no position. An edge without a known
+    distance gets 1.0 and ``estimated: true``; ``distance_unit`` is "m" only when every edge
+    has a known distance (the manifest's, in metres).
     """
     import networkx as nx
 
     images = {record["path"]: record for record in capture["images"]}
+    supports = capture.get("supports") or {}
     edges = capture["edges"]
     metric = bool(edges) and all(edge["distance"] is not None for edge in edges)
     graph = nx.Graph(
@@ -189,19 +261,7 @@ def scene_graph_data(capture: Mapping[str, Any]) -> dict[str, Any]:
             node["id"],
             room=node["room"],
             room_source=node.get("room_source"),
-            images=[
-                {
-                    "path": path,
-                    "sha256": images[path]["sha256"],
-                    "working_copy": images[path]["working_copy"],
-                    # Later stages map what they find on the working copy back to the
-                    # original's pixels with these.
-                    "width": images[path]["width"],
-                    "height": images[path]["height"],
-                    "scale": images[path]["scale"],
-                }
-                for path in node["images"]
-            ],
+            images=[_image_entry(images[path], supports.get(path)) for path in node["images"]],
         )
     for edge in edges:
         if edge["distance"] is None:
@@ -209,3 +269,22 @@ def scene_graph_data(capture: Mapping[str, Any]) -> dict[str, Any]:
         else:
             graph.add_edge(edge["source"], edge["target"], distance=float(edge["distance"]))
     return documents.graph_to_data(graph)
+
+
+def _image_entry(
+    record: Mapping[str, Any], supports: Sequence[Mapping[str, Any]] | None
+) -> dict[str, Any]:
+    """A scene-graph node's entry for one photo of the capture."""
+    entry = {
+        "path": record["path"],
+        "sha256": record["sha256"],
+        "working_copy": record["working_copy"],
+        # Later stages map what they find on the working copy back to the original's pixels
+        # with these.
+        "width": record["width"],
+        "height": record["height"],
+        "scale": record["scale"],
+    }
+    if supports:  # only then: a capture without marked supports keeps its graph's bytes
+        entry["supports"] = [dict(mark) for mark in supports]
+    return entry

@@ -17,6 +17,7 @@ from real2sim.ingest.capture import (
     capture_edges,
     capture_nodes,
     capture_scale,
+    capture_supports,
     keep_first_copies,
     no_usable_image_message,
     scene_graph_data,
@@ -154,6 +155,9 @@ def run(
     by_path = {record["path"]: record for record in records}
     rejected_by_path = {entry["path"]: entry for entry in rejected if entry["path"]}
     scale = capture_scale(manifest, photos, plan, dropped, by_path, rejected_by_path, warn)
+    supports = capture_supports(manifest, photos, by_path, rejected_by_path, warn)
+    # Only when the manifest marks supports: a capture without them keeps its bytes.
+    marked = {} if supports is None else {"supports": supports}
 
     document = documents.new_document(
         "capture",
@@ -168,6 +172,7 @@ def run(
         rejected=rejected,
         edges=edges,
         scale=scale,
+        **marked,
         warnings=warn,
     )
     processed = sum(outcome.read for outcome in outcomes)
