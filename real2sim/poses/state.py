@@ -77,7 +77,7 @@ def _new_state(
     key: str,
     models: list[dict[str, Any]],
     features: dict[str, int],
-    mapping_warnings: list[str],
+    mapping_warnings: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The poses-state document of a run: the photos it read, the key, the models found, what
     the mapper warned about."""
@@ -92,7 +92,7 @@ def _new_state(
         key=key,
         models=models,
         features=features,
-        mapping_warnings=mapping_warnings,
+        mapping_warnings=list(mapping_warnings),
     )
 
 
