@@ -194,11 +194,12 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
     print()
     print("The paper's inferences on our runs:")
     print(report.inferences_markdown(report.paper_inferences(merged)))
-    print("The same table with TA read as node sets (ta_set):")
-    by_set = {**merged, "table": aggregate.navigation_table(
-        merged["records"], merged["params"]["agents"], merged["params"]["scenarios"], "ta_set"
-    )}  # fmt: skip
-    print(report.markdown_table(by_set, compare_paper=True))
+    if merged["params"].get("ta_set", True):
+        print("The same table with TA read as node sets (ta_set):")
+        by_set = {**merged, "table": aggregate.navigation_table(
+            merged["records"], merged["params"]["agents"], merged["params"]["scenarios"], "ta_set"
+        )}  # fmt: skip
+        print(report.markdown_table(by_set, compare_paper=True))
     ta_readings(merged)
     per_scan_sr(merged)
     return merged
@@ -215,6 +216,7 @@ def _options(args: argparse.Namespace) -> dict:
         "protocol": args.protocol,
         "static_seed": args.static_seed,
         "workers": args.workers,
+        "ta_set": not args.skip_ta_set,
         "executor": args.executor,
     }
 
@@ -226,7 +228,8 @@ def ta_readings(merged: dict) -> None:
     for agent, policy in (("random", "Random"), ("oracle", "Oracle")):
         if agent not in merged["params"]["agents"]:
             continue
-        for field in ("ta_time", "ta_set"):
+        readings = ("ta_time", "ta_set") if merged["params"].get("ta_set", True) else ("ta_time",)
+        for field in readings:
             scenarios = merged["params"]["scenarios"]
             table = aggregate.navigation_table(merged["records"], [agent], scenarios, field)
             ours, theirs = [], []
@@ -406,6 +409,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes per scan's work plan")
     parser.add_argument("--executor", default="local", help="local or ray")
     parser.add_argument("--skip-optimum", action="store_true")
+    parser.add_argument(
+        "--skip-ta-set", action="store_true", help="the timestep TA only (the table's reading)"
+    )
     parser.add_argument("--skip-table", action="store_true")
     parser.add_argument("--skip-limits", action="store_true")
     args, _ = parser.parse_known_args()

@@ -4,8 +4,8 @@
    with n_envs 1 (SB3's own loop over one gymnasium env: today's path) and 4 / 8 / 16 (the
    numpy environments), in one run.
 2. Exact TA per (start, episode) under random transit, paper object set, a random walk's
-   trajectory: ta_time and ta_set, the current search against the former one
-   (``set_alignment(..., reference=True)``), same values checked.
+   trajectory: ta_time, and ta_set now (search, then the integer program) against the former
+   search alone, same values checked.
 
     python benchmarks/bench_scale.py                       # 8192 steps; 3 scans x 3 x 5
     python benchmarks/bench_scale.py --steps 50000 --scans all --episodes 5 --starts 10
@@ -23,7 +23,7 @@ from pathlib import Path
 from real2sim import domify, mp3d
 from real2sim.evaluate import env, optimum, protocol, rules
 from real2sim.evaluate.paper import PAPER_SCANS
-from real2sim.evaluate.set_alignment import set_alignment
+from real2sim.evaluate.set_alignment import BUDGET, set_alignment
 from real2sim.evaluate.task import DomView
 
 SCENARIOS = ("static", "random", "semi-routine", "routine")
@@ -55,11 +55,14 @@ def paper_random_dom(document: dict, episodes: int) -> DomView:
     return DomView(rules.common_objects(group, "bench", [])["random"])
 
 
-def ta_times(document: dict, episodes: int, starts: int) -> tuple[list[float], list[float]]:
-    """Seconds of exact TA (both readings) per (start, episode): now, and the former search."""
+def ta_times(document: dict, episodes: int, starts: int) -> dict[str, list[float]]:
+    """Seconds per (start, episode) of exact TA: ``ta_time``, ``ta_set`` now (search, then the
+    integer program past its small budget) and ``ta_set`` as it was (the search alone, to
+    250,000 expansions); the two ``ta_set`` values are checked equal where both are exact."""
     dom = paper_random_dom(document, episodes)
     rng = random.Random(0)
-    now, former = [], []
+    times: dict[str, list[float]] = {"ta_time": [], "ta_set": [], "ta_set former": []}
+    inexact = {"now": 0, "former": 0}
     for e in range(episodes):
         search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
         for start in protocol.choose_starts(dom, starts, 0, no_stay=True):
@@ -69,17 +72,34 @@ def ta_times(document: dict, episodes: int, starts: int) -> tuple[list[float], l
                 moves = dom.moves(walk[-1], no_stay=True)
                 walk.append(moves[rng.randrange(len(moves))])
             search.suffix_sets(dom.node_index(start), best.value)  # shared by both, as in runs
-            results = []
-            for reference, times in ((False, now), (True, former)):
-                began = time.perf_counter()
-                by_time = search.alignment(best, walk)
-                results.append(
-                    set_alignment(search, best, walk, [by_time.trajectory], reference=reference)
-                )
-                times.append(time.perf_counter() - began)
-            assert results[0] == results[1], (e, start)
+            began = time.perf_counter()
+            by_time = search.alignment(best, walk)
+            times["ta_time"].append(time.perf_counter() - began)
+            began = time.perf_counter()
+            now = set_alignment(search, best, walk, [by_time.trajectory])
+            times["ta_set"].append(time.perf_counter() - began)
+            began = time.perf_counter()
+            former = set_alignment(
+                search, best, walk, [by_time.trajectory], budget=BUDGET, proof_seconds=0
+            )
+            times["ta_set former"].append(time.perf_counter() - began)
+            inexact["former"] += not former.exact
+            inexact["now"] += not now.exact
+            if now.exact and former.exact:
+                assert now.shared * former.size == former.shared * now.size, (e, start)
+            elif now.exact:  # the former search's value was a lower bound
+                assert now.shared * former.size >= former.shared * now.size, (e, start)
         search.clear_cache()
-    return now, former
+    if any(inexact.values()):
+        print(
+            f"  ({inexact['now']} solves now and {inexact['former']} former ones ran out of their"
+            " budget: their values are lower bounds and their times capped)"
+        )
+    return times
+
+
+def _figures(seconds: list[float]) -> str:
+    return f"{statistics.mean(seconds) * 1000:>8.1f} ms mean {max(seconds):>6.2f} s worst"
 
 
 def main() -> None:
@@ -111,21 +131,25 @@ def main() -> None:
         f"== exact TA (ta_time + ta_set) per (start, episode): {args.starts} starts x "
         f"{args.episodes} episodes, random transit, paper objects, a random walk"
     )
-    every_now, every_former = [], []
+    every: dict[str, list[float]] = {}
     for name in names:
-        now, former = ta_times(scans[name], args.episodes, args.starts)
-        every_now += now
-        every_former += former
+        times = ta_times(scans[name], args.episodes, args.starts)
+        times["both now"] = [a + b for a, b in zip(times["ta_time"], times["ta_set"], strict=True)]
+        times["both former"] = [
+            a + b for a, b in zip(times["ta_time"], times["ta_set former"], strict=True)
+        ]
+        for reading, seconds in times.items():
+            every.setdefault(reading, []).extend(seconds)
         print(
-            f"{name:<12} now {statistics.mean(now) * 1000:>8.1f} ms mean {max(now):>7.2f} s "
-            f"worst | former {statistics.mean(former) * 1000:>8.1f} ms mean "
-            f"{max(former):>7.2f} s worst",
+            f"{name:<12} ta_time {_figures(times['ta_time'])} | ta_set {_figures(times['ta_set'])}"
+            f" | ta_set former {_figures(times['ta_set former'])}",
             flush=True,
         )
-    mean_now, mean_former = statistics.mean(every_now), statistics.mean(every_former)
-    print(f"all: now {mean_now * 1000:.1f} ms mean, {max(every_now):.2f} s worst; former "
-          f"{mean_former * 1000:.1f} ms mean, {max(every_former):.2f} s worst; "
-          f"{mean_former / mean_now:.2f}x on the mean")  # fmt: skip
+    print("all scans:")
+    for reading, seconds in every.items():
+        print(f"  {reading:<14} {_figures(seconds)}")
+    speed_up = statistics.mean(every["both former"]) / statistics.mean(every["both now"])
+    print(f"  both readings: {speed_up:.1f}x faster on the mean than the former search")
 
 
 if __name__ == "__main__":

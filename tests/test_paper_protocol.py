@@ -216,9 +216,14 @@ def test_ta_set_and_ta_time_equal_brute_force(
                 assert by_time.agreement == max(
                     sum(a == b for a, b in zip(agent, tau, strict=True)) for tau in optimal
                 )
+                by_definition = set_alignment_by_definition(agent, optimal)
                 by_set = set_alignment(search, best, agent)
                 assert by_set.exact and by_set.trajectory in optimal
-                assert by_set.ta == pytest.approx(set_alignment_by_definition(agent, optimal))
+                assert by_set.ta == pytest.approx(by_definition)
+                # No search at all: the integer program alone decides, and must agree.
+                by_program = set_alignment(search, best, agent, budget=0)
+                assert by_program.exact and by_program.trajectory in optimal
+                assert by_program.ta == pytest.approx(by_definition)
 
 
 def test_a_set_alignment_out_of_budget_is_a_lower_bound_and_says_so() -> None:
@@ -234,7 +239,7 @@ def test_a_set_alignment_out_of_budget_is_a_lower_bound_and_says_so() -> None:
         exact = set_alignment(search, best, agent)
         if exact.expansions == 0:
             continue  # a candidate was already the best: nothing to search
-        cut_short = set_alignment(search, best, agent, budget=0)
+        cut_short = set_alignment(search, best, agent, budget=0, proof_seconds=0)
         assert not cut_short.exact and cut_short.ta <= exact.ta
         checked += 1
 
@@ -449,10 +454,11 @@ def test_policy_counts_are_true_and_progress_bars_know_their_totals(tmp_path: Pa
         (("--static-seed", "often"), "--static-seed 'often': use one of fixed, per-episode"),
         (("--train-episodes", "-1"), "--train-episodes must be 0 (the tested episodes) or more"),
         (("--ta", "both"), "--ta 'both': use one of time, set"),
+        (("--ta", "set", "--skip-ta-set"), "--skip-ta-set: the table shows the node-set TA"),
     ],
 )
 def test_a_wrong_protocol_option_is_one_line(
-    option: tuple[str, str], message: str, tmp_path: Path
+    option: tuple[str, ...], message: str, tmp_path: Path
 ) -> None:
     dom = _user_dom(tmp_path, 3)
     out = tmp_path / "r.results.json"
@@ -460,6 +466,25 @@ def test_a_wrong_protocol_option_is_one_line(
     assert result.returncode == 1
     assert message in flat(result.stderr), result.stderr
     assert "Traceback" not in result.stderr and not out.exists()
+
+
+def test_skipping_the_node_set_ta_leaves_it_null_and_the_rest_as_it_was(tmp_path: Path) -> None:
+    dom = _user_dom(tmp_path, 5, rooms=["Lounge", "Kitchen"] * 2 + ["Lounge"])
+    both, only_time = tmp_path / "both.results.json", tmp_path / "time.results.json"
+    for out, extra in ((both, ()), (only_time, ("--skip-ta-set",))):
+        result = real2sim("evaluate", dom, "-a", "random,oracle", "-r", "2", "-E", "2",
+                          *extra, "-o", out, cwd=tmp_path)  # fmt: skip
+        assert result.returncode == 0, result.stderr
+    full = documents.read_document(both, expected="results")
+    short = documents.read_document(only_time, expected="results")
+    assert short["params"]["ta_set"] is False and "ta_set" not in full["params"]
+    assert all(record["ta_set"] is None for record in short["records"])
+    drop = ("ta_set",)
+    assert [{k: v for k, v in r.items() if k not in drop} for r in short["records"]] == [
+        {k: v for k, v in r.items() if k not in drop} for r in full["records"]
+    ]
+    assert short["table"] == full["table"]  # the table shows ta_time either way
+    assert all(row["ta_set"] is None for row in short["summary"])
 
 
 def test_the_protocol_options_reach_the_results(tmp_path: Path) -> None:

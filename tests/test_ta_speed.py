@@ -1,6 +1,8 @@
-"""The faster exact TA by node sets (issue 17, item 2) makes the very decisions of the former
-search: the same value, the same aligned trajectory, the same expansions, on random DOMs and on
-a real Matterport3D scan under random transit (skipped without ../shared)."""
+"""The faster exact TA by node sets (issue 17, item 2): the dominance loop makes the very
+decisions of the former one (the same value, aligned trajectory and expansions), and the search
+handing over to the integer program past its small budget gives the value of the search alone,
+on random DOMs and on real Matterport3D scans under random transit (skipped without
+../shared)."""
 
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from hypothesis import strategies as st
 
 from real2sim import domify, mp3d
 from real2sim.evaluate import optimum, protocol
-from real2sim.evaluate.set_alignment import set_alignment
+from real2sim.evaluate.set_alignment import BUDGET, set_alignment
 from real2sim.evaluate.task import DomView
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
@@ -25,6 +27,10 @@ def _same_as_reference(search: optimum.EpisodeSearch, start: str, walk: list[str
     fast = set_alignment(search, best, walk, [by_time.trajectory])
     former = set_alignment(search, best, walk, [by_time.trajectory], reference=True)
     assert fast == former
+    alone = set_alignment(search, best, walk, [by_time.trajectory], budget=BUDGET, proof_seconds=0)
+    program = set_alignment(search, best, walk, [by_time.trajectory], budget=0)
+    assert fast.exact and program.exact and alone.exact
+    assert fast.ta == program.ta == alone.ta
 
 
 def _walk(dom: DomView, start: str, rng: random.Random, no_stay: bool) -> list[str]:
@@ -79,3 +85,31 @@ def test_the_set_search_decides_as_the_former_one_on_a_matterport_scan() -> None
         search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
         for start in protocol.choose_starts(dom, 4, 0, no_stay=True):
             _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True))
+
+
+@pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
+def test_the_integer_program_proves_what_the_search_takes_long_to_on_a_large_scan() -> None:
+    """x8F5xyUWy9e under random transit, paper objects: the search alone needs 10^4-10^5
+    expansions on these starts; the program, handed the search's incumbent, agrees."""
+    scans = mp3d.run(mp3d.ImportConfig(connectivity=(SHARED / "data" / "mp3d",)))
+    document = next(scan.document for scan in scans if scan.scan == "x8F5xyUWy9e")
+    config = domify.DomifyConfig(scenario="random", steps=30, episodes=1, seed=0)
+    dom = DomView(domify.run(config, document).document)
+    rng = random.Random(0)
+    search = optimum.EpisodeSearch(dom.episode(0), no_stay=True)
+    handed_over = 0
+    for start in protocol.choose_starts(dom, 2, 0, no_stay=True):
+        walk = _walk(dom, start, rng, no_stay=True)
+        best = search.optimum(start)
+        by_time = search.alignment(best, walk)
+        now = set_alignment(search, best, walk, [by_time.trajectory])
+        alone = set_alignment(
+            search, best, walk, [by_time.trajectory], budget=20_000, proof_seconds=0
+        )
+        assert now.exact
+        handed_over += now.solves > 0
+        if alone.exact:
+            assert now.ta == alone.ta
+        else:
+            assert now.ta >= alone.ta
+    assert handed_over  # the case this is for was met

@@ -119,6 +119,14 @@ def evaluate(
             "visited); the results hold both.",
         ),
     ] = "time",
+    skip_ta_set: Annotated[
+        bool,
+        typer.Option(
+            "--skip-ta-set",
+            help="With --ta time, do not compute the node-set TA (records' ta_set is null): "
+            "exact, it can take a minute per (start, episode) on the largest Matterport scans.",
+        ),
+    ] = False,
     perception: Annotated[
         str,
         typer.Option(
@@ -297,6 +305,7 @@ def evaluate(
         static_seed=static_seed.strip().lower() if static_seed else None,
         train_episodes=train_episodes,
         ta=ta.strip().lower(),
+        ta_set=not skip_ta_set,
         train_steps=train_steps,
         policy_dir=policies,
         keep_trajectories=trajectories,

@@ -5,6 +5,7 @@ Modules, one concern each:
     task.py           the task's rules, a DOM indexed for search (DomView), episodes, trajectories
     optimum.py        the exact optimum |O*| and exact TA by timestep (ta_time)
     set_alignment.py  exact TA by node sets (ta_set), a branch and bound over optimal trajectories
+    set_alignment_ilp.py  the same as an integer program (HiGHS), which takes turns with it
     bounded.py        SR denominators the paper could have run instead (random walks, horizons)
     metrics.py        SR, TA, RCS, CSR, TTF
     agents.py         the agent interface, run_episode, Random, Oracle and the tap heuristic
@@ -25,7 +26,7 @@ Modules, one concern each:
     figures.py        SR/TA beside RCS, and CSR/TTF per episode
     paper.py          the paper's published table and its ten scans
 
-Heavy libraries (numpy, torch, gymnasium, stable-baselines3, matplotlib) are imported only
+Heavy libraries (numpy, scipy, torch, gymnasium, stable-baselines3, matplotlib) are imported only
 inside the functions that need them.
 """
 

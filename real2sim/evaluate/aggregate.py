@@ -19,8 +19,12 @@ def per_solve_ms(seconds: float, count: int) -> float | None:
     return round(seconds * 1000 / count, 3) if count else None
 
 
-def _mean_percent(values: Iterable[float]) -> float | None:
-    value = metrics.mean(values)
+def _mean_percent(values: Iterable[float | None]) -> float | None:
+    """The mean in percent; None when a value is missing (a reading the run did not compute)."""
+    items = list(values)
+    if any(item is None for item in items):
+        return None
+    value = metrics.mean(item for item in items if item is not None)
     return None if value is None else value * 100.0
 
 

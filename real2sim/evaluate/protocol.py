@@ -145,6 +145,10 @@ class EvaluationConfig:
     episodes; None: as the protocol says (paper: E, free: 0)."""
     ta: str = "time"
     """The TA reading the table shows: ``time`` (timestep agreement) or ``set`` (node sets)."""
+    ta_set: bool = True
+    """Also compute the node-set reading when the table shows the timestep one (False: the
+    records' ``ta_set`` is null; it can cost a minute per (start, episode) on the largest
+    scans, where ``ta_time`` costs a tenth of a second)."""
     train_steps: int = 50_000
     """MaskablePPO environment steps per learned agent and DOM."""
     policy_dir: Path | None = None
@@ -238,6 +242,8 @@ def plan(
     protocol_rules.check_options(config.protocol, config.static_seed, config.train_episodes)
     if config.ta not in TA_READINGS:
         raise InputError(f"--ta {shown(config.ta)}: use one of {', '.join(TA_READINGS)}.")
+    if config.ta == "set" and not config.ta_set:
+        raise InputError("--skip-ta-set: the table shows the node-set TA (--ta set); drop one.")
     if not config.agents:
         raise InputError("no agents to evaluate; give --agents, e.g. random,oracle,tap.")
     if not groups:
@@ -505,6 +511,7 @@ def _results_document(
             "static_seed": rules.static_seed,
             "train_episodes": rules.train_episodes if learning else None,
             "ta": config.ta,
+            **({} if config.ta_set else {"ta_set": False}),  # computed: the params it had
             "train_steps": config.train_steps if learning else None,
             "sample_policies": config.sample_policies if learning else None,
         },

@@ -35,7 +35,8 @@ class Scoring:
     """The records of one run, its training entries and what the scoring cost.
 
     ``episodes`` is E (each DOM's first E are scored); ``ta`` the reading each record's ``ta``
-    holds (``ta_time`` and ``ta_set`` are both there); ``no_stay`` the move rule of the agents
+    holds (``ta_time`` and ``ta_set`` are both there, ``ta_set`` null when ``ta_set`` is False);
+    ``no_stay`` the move rule of the agents
     and of the optimum alike.
     """
 
@@ -47,6 +48,7 @@ class Scoring:
         no_stay: bool,
         ta: str,
         keep_trajectories: bool,
+        ta_set: bool = True,
         total: int,
         progress: Callable[[int, int], None] | None,
     ) -> None:
@@ -54,6 +56,7 @@ class Scoring:
         self.episodes = episodes
         self.no_stay = no_stay
         self.ta = ta
+        self.ta_set = ta_set or ta == "set"
         self.keep_trajectories = keep_trajectories
         self.total = total
         self.progress = progress
@@ -62,7 +65,7 @@ class Scoring:
         self.agent_seconds: dict[str, float] = defaultdict(float)
         self.records: list[dict[str, Any]] = []
         self.training: list[dict[str, Any]] = []
-        self.alignment_cache: dict[tuple[Any, ...], tuple[Alignment, SetAlignment]] = {}
+        self.alignment_cache: dict[tuple[Any, ...], tuple[Alignment, SetAlignment | None]] = {}
         if progress is not None:
             progress(0, total)  # the bar shows its total while policies train
 
@@ -110,16 +113,17 @@ class Scoring:
             "optimum": optimum.value,
             "agreement": alignment.agreement,
             "sr": metrics.success_rate(outcome.found, optimum.value),
-            "ta": ta_time if self.ta == "time" else by_set.ta,
+            "ta": ta_time if self.ta == "time" or by_set is None else by_set.ta,
             "ta_time": ta_time,
-            "ta_set": by_set.ta,
+            "ta_set": None if by_set is None else by_set.ta,
             "ttf": metrics.time_to_find(outcome.found_per_step),
         }
         if self.keep_trajectories:
             record["trajectory"] = list(outcome.trajectory)
             record["optimal"] = list(optimum.trajectory)
             record["aligned_optimal"] = list(alignment.trajectory)
-            record["set_aligned_optimal"] = list(by_set.trajectory)
+            if by_set is not None:
+                record["set_aligned_optimal"] = list(by_set.trajectory)
         self.records.append(record)
         self.done += 1
         if self.progress is not None:
@@ -127,8 +131,9 @@ class Scoring:
 
     def _alignments(
         self, search: EpisodeSearch, start: str, optimum: Optimum, trajectory: Sequence[str]
-    ) -> tuple[Alignment, SetAlignment]:
-        """Both TA readings of ``trajectory``, exact (cached: agents often repeat a walk)."""
+    ) -> tuple[Alignment, SetAlignment | None]:
+        """Both TA readings of ``trajectory`` (the node-set one None when not asked for), exact
+        (cached: agents often repeat a walk)."""
         key = (search.episode.positions, start, tuple(trajectory))
         cached = self.alignment_cache.get(key)
         if cached is not None:
@@ -138,11 +143,13 @@ class Scoring:
         alignment = search.alignment(optimum, trajectory)
         timing.alignment_seconds += time.perf_counter() - began
         timing.alignment_solves += 1
-        began = time.perf_counter()
-        by_set = set_alignment(search, optimum, trajectory, [alignment.trajectory])
-        timing.set_alignment_seconds += time.perf_counter() - began
-        timing.set_alignment_solves += 1
-        timing.set_alignment_inexact += not by_set.exact
+        by_set = None
+        if self.ta_set:
+            began = time.perf_counter()
+            by_set = set_alignment(search, optimum, trajectory, [alignment.trajectory])
+            timing.set_alignment_seconds += time.perf_counter() - began
+            timing.set_alignment_solves += 1
+            timing.set_alignment_inexact += not by_set.exact
         self.alignment_cache[key] = (alignment, by_set)
         return alignment, by_set
 

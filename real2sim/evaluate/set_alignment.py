@@ -17,20 +17,33 @@ dominance, ``d >= d' + |L' - L|``), is at least as good in every continuation, s
 dropped. The search starts from the best of the
 candidate optimal trajectories given (the one TA-by-timestep aligned), so it mostly proves.
 
-The problem contains longest-path questions (NP-hard in general); a budget of expansions
-keeps a pathological episode from running for hours: past it the best found is returned with
-``exact`` False (a lower bound), and the run says how many such episodes there were.
+The problem contains longest-path questions (NP-hard in general), and the bound above ignores
+that a continuation must still collect ``|O*|`` objects: on a large graph under random transit
+the search can expand 10^5 prefixes to prove an incumbent it found in its first hundred
+(x8F5xyUWy9e: 30 s for one (start, episode)). An integer program
+(:mod:`~real2sim.evaluate.set_alignment_ilp`, HiGHS in SciPy) knows the objects and proves
+those in well under a second, but its relaxation is loose where many optimal trajectories
+spread over a large graph (QUCTc6BB5sX: over a minute where the search needs 0.1 s). So they
+take turns on one incumbent: the search to :data:`SEARCH_BUDGET` expansions (most solves end
+there, in milliseconds), the program for :data:`QUICK_PROOF_SECONDS`, the search on to
+:data:`BUDGET`, then the program for the rest of its time. Only if both run out is the best
+found returned with ``exact`` False (a lower bound), and the run says how many such episodes
+there were. ``proof_seconds=0`` gives the search alone (the former method).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import itertools
+import time
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any
 
 from real2sim.errors import InputError
+from real2sim.evaluate import set_alignment_ilp
 from real2sim.evaluate.optimum import EpisodeSearch, Optimum
+from real2sim.evaluate.set_alignment_ilp import TIME_LIMIT_SECONDS
 
 
 @dataclass(frozen=True)
@@ -45,6 +58,8 @@ class SetAlignment:
     size: int
     expansions: int
     exact: bool = True
+    solves: int = 0
+    """Integer programs solved (0: the search decided alone)."""
 
     @property
     def ta(self) -> float:
@@ -52,8 +67,17 @@ class SetAlignment:
         return self.shared / self.size
 
 
+SEARCH_BUDGET = 10_000
+"""Prefixes the search expands before the integer program's first turn (most solves end far
+below it: a few milliseconds)."""
+
+QUICK_PROOF_SECONDS = 1.0
+"""The integer program's first turn (it proves most of what the search could not in well under
+a second); past it the search goes on to :data:`BUDGET`."""
+
 BUDGET = 250_000
-"""Prefixes one solve may expand before it returns its best (``exact`` False)."""
+"""Prefixes the search may expand in all; with ``proof_seconds=0`` (the search alone, the
+former method) past it the best found is returned with ``exact`` False."""
 
 _MEMO_WIDTH = 1000
 """Prefixes remembered per (timestep, node) for the dominance test."""
@@ -86,10 +110,14 @@ def set_alignment(
     candidates: Iterable[Sequence[str]] = (),
     budget: int = BUDGET,
     reference: bool = False,
+    proof_seconds: float = TIME_LIMIT_SECONDS,
 ) -> SetAlignment:
     """The exact node-set TA of ``trajectory`` (module docstring); ``candidates`` are optimal
-    trajectories to start from (any that is not optimal is ignored). ``reference`` runs the
-    former dominance test (the same decisions, slower), kept for tests and benchmarks."""
+    trajectories to start from (any that is not optimal is ignored). The search may expand
+    ``budget`` prefixes and the integer program spend ``proof_seconds`` in all, in turns
+    (:data:`SEARCH_BUDGET`, :data:`QUICK_PROOF_SECONDS`, then the rest of each);
+    ``proof_seconds=0`` is the former search alone. ``reference`` runs the former dominance
+    test (the same decisions, slower), kept for tests and benchmarks."""
     dom = search.dom
     if len(trajectory) != search.steps:
         raise InputError(
@@ -102,15 +130,32 @@ def set_alignment(
     best = _Best()
     for candidate in (trajectory, optimum.trajectory, *candidates):
         path = [dom.node_index(node) for node in candidate]
-        if _is_optimal(search, path, r, optimum.value):
+        if is_optimal_path(search, path, r, optimum.value):
             best.offer(path, agent_nodes)
     if best.shared == best.size or search.steps == 1:  # nothing can do better
         return best.result(dom.node_ids, 0, exact=True)
-    searcher = (_ReferenceSearch if reference else _Search)(
-        search, optimum, agent_nodes, best, budget
-    )
-    searcher.run(r)
-    return best.result(dom.node_ids, searcher.expansions, exact=not searcher.exhausted)
+    searcher = (_ReferenceSearch if reference else _Search)(search, optimum, agent_nodes, best)
+    searcher.start(r)
+    prover = set_alignment_ilp.Prover(search, optimum, agent_nodes)
+    proof_left = proof_seconds
+    # The search and the program fail on different episodes (the search when the objects bind,
+    # the program when its relaxation is loose): each gets a short turn, then a long one.
+    for search_budget, proof_share in (
+        (min(SEARCH_BUDGET, budget), min(QUICK_PROOF_SECONDS, proof_seconds)),
+        (budget, proof_seconds),
+    ):
+        if searcher.advance(search_budget):
+            return best.result(dom.node_ids, searcher.expansions, True, prover.solves)
+        seconds = min(proof_share, proof_left)
+        if seconds <= 0:
+            continue
+        began = time.perf_counter()
+        path, proven = prover.attempt(best.path, seconds)
+        proof_left -= time.perf_counter() - began
+        best.offer(path, agent_nodes)
+        if proven:
+            return best.result(dom.node_ids, searcher.expansions, True, prover.solves)
+    return best.result(dom.node_ids, searcher.expansions, False, prover.solves)
 
 
 class _Best:
@@ -121,10 +166,7 @@ class _Best:
         self.path: list[int] = []
 
     def offer(self, path: Sequence[int], agent_nodes: int) -> None:
-        visited = 0
-        for v in path:
-            visited |= 1 << v
-        shared, size = (visited & agent_nodes).bit_count(), visited.bit_count()
+        shared, size = overlap_of(path, agent_nodes)
         if not self.path or shared * self.size > self.shared * size:
             self.shared, self.size, self.path = shared, size, list(path)
 
@@ -132,12 +174,23 @@ class _Best:
         """Is ``shared / size`` no better than the incumbent?"""
         return bool(self.path) and shared * self.size <= self.shared * size
 
-    def result(self, ids: Sequence[str], expansions: int, exact: bool) -> SetAlignment:
+    def result(
+        self, ids: Sequence[str], expansions: int, exact: bool, solves: int = 0
+    ) -> SetAlignment:
         trajectory = tuple(ids[v] for v in self.path)
-        return SetAlignment(trajectory, self.shared, self.size, expansions, exact)
+        return SetAlignment(trajectory, self.shared, self.size, expansions, exact, solves)
 
 
-def _is_optimal(search: EpisodeSearch, path: Sequence[int], r: int, value: int) -> bool:
+def overlap_of(path: Sequence[int], agent_nodes: int) -> tuple[int, int]:
+    """``(shared, size)`` of an index trajectory against the agent's node bitset."""
+    visited = 0
+    for v in path:
+        visited |= 1 << v
+    return (visited & agent_nodes).bit_count(), visited.bit_count()
+
+
+def is_optimal_path(search: EpisodeSearch, path: Sequence[int], r: int, value: int) -> bool:
+    """Is ``path`` (node indices) a walk from ``r`` of T nodes that finds ``value`` objects?"""
     if len(path) != search.steps or path[0] != r:
         return False
     if not all(b in search.succ[a] for a, b in pairwise(path)):
@@ -158,14 +211,13 @@ class _Search:
         optimum: Optimum,
         agent_nodes: int,
         best: _Best,
-        budget: int,
     ) -> None:
         self.search = search
         self.agent_nodes = agent_nodes
         self.best = best
-        self.budget = budget
         self.expansions = 0
-        self.exhausted = False
+        self.stack: list[tuple[int, int, int, int, Iterator[tuple[int, int]]]] = []
+        self.path: list[int] = []
         r = search.dom.node_index(optimum.start)
         self.suffix = search.suffix_sets(r, optimum.value)
         self.reach = _future_nodes(search, self.suffix)
@@ -173,15 +225,21 @@ class _Search:
         self.alive: dict[tuple[int, int, int], bool] = {}
         self.entries: dict[tuple[int, int], list[tuple[int, int]] | None] = {}
 
-    def run(self, r: int) -> None:
+    def start(self, r: int) -> None:
+        """Set the search at the start (no prefix at all if the start is on no optimal one)."""
         search = self.search
         found = search.masks[0][r]
         if not search.on_optimal(self.suffix, 0, r, found):
             return
-        path = [r]
+        self.path = [r]
         # Each frame: (t, node, found, visited, the children still to try).
-        stack = [(0, r, found, 1 << r, iter(self._children(0, r, found, 1 << r)))]
-        last = search.steps - 1
+        self.stack = [(0, r, found, 1 << r, iter(self._children(0, r, found, 1 << r)))]
+
+    def advance(self, budget: int) -> bool:
+        """Search on until ``budget`` expansions in all (False) or the end (True: the incumbent
+        is then the best)."""
+        stack, path = self.stack, self.path
+        last = self.search.steps - 1
         while stack:
             t, _, _, visited, children = stack[-1]
             child = next(children, None)
@@ -196,14 +254,17 @@ class _Search:
                 self.best.offer(path, self.agent_nodes)
                 path.pop()
                 continue
+            if self.expansions >= budget:
+                # Put the child back (untested: the dominance test records what it passes).
+                path.pop()
+                stack[-1] = (t, *stack[-1][1:4], itertools.chain(((u, merged),), children))
+                return False
             if self._prune(t + 1, u, merged, seen):
                 path.pop()
                 continue
             self.expansions += 1
-            if self.expansions > self.budget:
-                self.exhausted = True
-                return
             stack.append((t + 1, u, merged, seen, iter(self._children(t + 1, u, merged, seen))))
+        return True
 
     def _children(self, t: int, v: int, found: int, visited: int) -> list[tuple[int, int]]:
         """The successors of (t, v) on an optimal trajectory: new agent nodes first, then

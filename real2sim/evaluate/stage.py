@@ -66,6 +66,8 @@ def default_output(sources: EvaluationSources, config: protocol.EvaluationConfig
         keyed["perception"] = config.perception
     if config.n_envs != 1:  # so do one-env runs
         keyed["n_envs"] = config.n_envs
+    if not config.ta_set:  # and runs with both TA readings
+        keyed["ta_set"] = False
     key = documents.sha256_json(keyed)
     return sources.workspace.results_dir / f"{sources.label}-{key[:8]}{RESULTS_SUFFIX}"
 
@@ -157,6 +159,8 @@ class EvaluateStage:
             "ta": config.ta,
             "paper_rows": self.paper_rows,
         }
+        if not config.ta_set:  # runs with both TA readings keep their key
+            params["ta_set"] = False
         if seen_as != "perfect":  # perfect runs keep the key they always had
             params["perception"] = seen_as
         return params

@@ -179,6 +179,7 @@ def new_scoring(
         episodes=config.episodes,
         no_stay=rules.no_stay,
         ta=config.ta,
+        ta_set=config.ta_set,
         keep_trajectories=config.keep_trajectories,
         total=total,
         progress=progress,
