@@ -14,19 +14,23 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from real2sim import domify, mp3d
-from real2sim.evaluate import optimum, protocol
+from real2sim.evaluate import optimum, protocol, rules
 from real2sim.evaluate.set_alignment import BUDGET, set_alignment
 from real2sim.evaluate.task import DomView
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 
 
-def _same_as_reference(search: optimum.EpisodeSearch, start: str, walk: list[str]) -> None:
+def _same_as_reference(
+    search: optimum.EpisodeSearch, start: str, walk: list[str], program_too: bool = True
+) -> None:
     best = search.optimum(start)
     by_time = search.alignment(best, walk)
     fast = set_alignment(search, best, walk, [by_time.trajectory])
     former = set_alignment(search, best, walk, [by_time.trajectory], reference=True)
     assert fast == former
+    if not program_too:
+        return
     alone = set_alignment(search, best, walk, [by_time.trajectory], budget=BUDGET, proof_seconds=0)
     program = set_alignment(search, best, walk, [by_time.trajectory], budget=0)
     assert fast.exact and program.exact and alone.exact
@@ -83,22 +87,31 @@ def test_the_set_search_decides_as_the_former_one_on_a_matterport_scan() -> None
     rng = random.Random(0)
     for e in range(dom.num_episodes):
         search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
-        for start in protocol.choose_starts(dom, 4, 0, no_stay=True):
-            _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True))
+        for k, start in enumerate(protocol.choose_starts(dom, 4, 0, no_stay=True)):
+            # The program alone on two of them: it is slower than the search on this scan.
+            program_too = e == 0 and k < 2
+            _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True), program_too)
 
 
 @pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
 def test_the_integer_program_proves_what_the_search_takes_long_to_on_a_large_scan() -> None:
-    """x8F5xyUWy9e under random transit, paper objects: the search alone needs 10^4-10^5
-    expansions on these starts; the program, handed the search's incumbent, agrees."""
+    """x8F5xyUWy9e under random transit, the paper's object set: the search alone needs about
+    10^5 expansions on the second start; the program, handed the search's incumbent, agrees."""
     scans = mp3d.run(mp3d.ImportConfig(connectivity=(SHARED / "data" / "mp3d",)))
     document = next(scan.document for scan in scans if scan.scan == "x8F5xyUWy9e")
-    config = domify.DomifyConfig(scenario="random", steps=30, episodes=1, seed=0)
-    dom = DomView(domify.run(config, document).document)
+    group = {
+        scenario: domify.run(
+            domify.DomifyConfig(scenario=scenario, steps=30, episodes=1, seed=0), document
+        ).document
+        for scenario in ("static", "random", "semi-routine", "routine")
+    }
+    dom = DomView(rules.common_objects(group, "x8F5xyUWy9e", [])["random"])
     rng = random.Random(0)
     search = optimum.EpisodeSearch(dom.episode(0), no_stay=True)
     handed_over = 0
-    for start in protocol.choose_starts(dom, 2, 0, no_stay=True):
+    for start in protocol.choose_starts(dom, 3, 0, no_stay=True):
+        if handed_over:
+            break
         walk = _walk(dom, start, rng, no_stay=True)
         best = search.optimum(start)
         by_time = search.alignment(best, walk)

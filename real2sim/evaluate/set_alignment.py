@@ -24,9 +24,9 @@ the search can expand 10^5 prefixes to prove an incumbent it found in its first 
 (:mod:`~real2sim.evaluate.set_alignment_ilp`, HiGHS in SciPy) knows the objects and proves
 those in well under a second, but its relaxation is loose where many optimal trajectories
 spread over a large graph (QUCTc6BB5sX: over a minute where the search needs 0.1 s). So they
-take turns on one incumbent: the search to :data:`SEARCH_BUDGET` expansions (most solves end
-there, in milliseconds), the program for :data:`QUICK_PROOF_SECONDS`, the search on to
-:data:`BUDGET`, then the program for the rest of its time. Only if both run out is the best
+take turns on one incumbent (:data:`TURNS`): the search to 10,000 expansions (most solves end
+there, in milliseconds), the program for 0.5 s, the search to 60,000, the program for 3 s, the
+search to :data:`BUDGET`, then the program for the rest of its time. Only if both run out is the best
 found returned with ``exact`` False (a lower bound), and the run says how many such episodes
 there were. ``proof_seconds=0`` gives the search alone (the former method).
 """
@@ -67,13 +67,12 @@ class SetAlignment:
         return self.shared / self.size
 
 
-SEARCH_BUDGET = 10_000
-"""Prefixes the search expands before the integer program's first turn (most solves end far
-below it: a few milliseconds)."""
-
-QUICK_PROOF_SECONDS = 1.0
-"""The integer program's first turn (it proves most of what the search could not in well under
-a second); past it the search goes on to :data:`BUDGET`."""
+TURNS = ((10_000, 0.5), (60_000, 3.0))
+"""(expansions the search may have made in all, seconds the integer program then gets) before
+the last turns (the search to :data:`BUDGET`, the program to ``proof_seconds``). Most solves end
+in the search's first turn, in milliseconds; most of the rest in the program's first, well
+under a second. An unfinished turn of the program leaves the incumbent as it was, so that what
+the search goes on from does not depend on the machine's speed."""
 
 BUDGET = 250_000
 """Prefixes the search may expand in all; with ``proof_seconds=0`` (the search alone, the
@@ -115,7 +114,7 @@ def set_alignment(
     """The exact node-set TA of ``trajectory`` (module docstring); ``candidates`` are optimal
     trajectories to start from (any that is not optimal is ignored). The search may expand
     ``budget`` prefixes and the integer program spend ``proof_seconds`` in all, in turns
-    (:data:`SEARCH_BUDGET`, :data:`QUICK_PROOF_SECONDS`, then the rest of each);
+    (:data:`TURNS`, then the rest of each);
     ``proof_seconds=0`` is the former search alone. ``reference`` runs the former dominance
     test (the same decisions, slower), kept for tests and benchmarks."""
     dom = search.dom
@@ -139,18 +138,16 @@ def set_alignment(
     prover = set_alignment_ilp.Prover(search, optimum, agent_nodes)
     proof_left = proof_seconds
     # The search and the program fail on different episodes (the search when the objects bind,
-    # the program when its relaxation is loose): each gets a short turn, then a long one.
-    for search_budget, proof_share in (
-        (min(SEARCH_BUDGET, budget), min(QUICK_PROOF_SECONDS, proof_seconds)),
-        (budget, proof_seconds),
-    ):
+    # the program when its relaxation is loose): short turns each, then long ones.
+    turns = [(min(expansions, budget), seconds, False) for expansions, seconds in TURNS]
+    for search_budget, proof_share, last in (*turns, (budget, proof_seconds, True)):
         if searcher.advance(search_budget):
             return best.result(dom.node_ids, searcher.expansions, True, prover.solves)
         seconds = min(proof_share, proof_left)
         if seconds <= 0:
             continue
         began = time.perf_counter()
-        path, proven = prover.attempt(best.path, seconds)
+        path, proven = prover.attempt(best.path, seconds, keep_unproven=last)
         proof_left -= time.perf_counter() - began
         best.offer(path, agent_nodes)
         if proven:

@@ -167,10 +167,14 @@ class Prover:
         self.program: _Program | None = None
         self.solves = 0
 
-    def attempt(self, incumbent: Sequence[int], seconds: float) -> tuple[list[int], bool]:
+    def attempt(
+        self, incumbent: Sequence[int], seconds: float, keep_unproven: bool = True
+    ) -> tuple[list[int], bool]:
         """The best optimal trajectory found from ``incumbent`` (node indices) in at most
         ``seconds``, and whether it is proven the best (False: the time ran out, or the
-        solver returned something that is not an optimal trajectory)."""
+        solver returned something that is not an optimal trajectory). ``keep_unproven`` False
+        gives back ``incumbent`` itself unless the attempt ends in a proof: what the search
+        goes on from then does not depend on how fast this machine is."""
         import time
 
         from real2sim.evaluate.set_alignment import is_optimal_path, overlap_of
@@ -181,18 +185,23 @@ class Prover:
         r = self.search.dom.node_index(self.optimum.start)
         best = list(incumbent)
         shared, size = overlap_of(best, self.agent_nodes)
+        proven = True
         while shared < size:
             left = deadline - time.perf_counter()
             if left <= 0:
-                return best, False
+                proven = False
+                break
             path, proven = self.program.solve(shared, size, left)
             self.solves += 1
             if path is None:
-                return best, proven
+                break
             if not is_optimal_path(self.search, path, r, self.optimum.value):
-                return best, False
+                proven = False
+                break
             new_shared, new_size = overlap_of(path, self.agent_nodes)
             if new_shared * size <= shared * new_size:
-                return best, proven
+                break
             best, shared, size = path, new_shared, new_size
-        return best, True
+        if not proven and not keep_unproven:
+            return list(incumbent), False
+        return best, proven
