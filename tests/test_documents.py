@@ -454,13 +454,13 @@ def test_a_poses_state_is_a_document_and_an_old_state_is_a_miss(tmp_path: Path) 
 
     from real2sim.poses import state
     from real2sim.poses.cameras import _Photo
-    from real2sim.poses.colmap import MODEL_DIRNAME, STATE_NAME
+    from real2sim.poses.colmap import STATE_NAME, model_folder
 
-    (tmp_path / MODEL_DIRNAME).mkdir()
-    (tmp_path / MODEL_DIRNAME / "images.bin").write_bytes(b"a model")
+    key = "ef" * 32
+    (tmp_path / model_folder(key)).mkdir()
+    (tmp_path / model_folder(key) / "images.bin").write_bytes(b"a model")
     photo = _Photo("desk/1.jpg", "desk", {"sha256": "ab" * 32}, "0001.jpg", "g1")
     models = [{"index": 0, "images": 12, "points": 900, "nodes": ["desk"], "kept": True}]
-    key = "ef" * 32
     made = state._new_state(SimpleNamespace(photos=[photo]), key, models, {"0001.jpg": 512})
     state._write_state(tmp_path, made)
     assert documents.read_document(tmp_path / STATE_NAME, expected="poses-state") == made

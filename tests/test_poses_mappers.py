@@ -28,6 +28,7 @@ from real2sim import documents, poses
 from real2sim import workspace as workspaces
 from real2sim.errors import InputError, PoseError
 from real2sim.poses import PosesConfig
+from real2sim.poses.colmap import read_model
 
 SIZE = 320
 MAPPERS = ("incremental", "global", "hierarchical")
@@ -267,6 +268,18 @@ def test_the_command_line_switches_mappers_and_the_same_mapper_is_work_free(
     assert document["params"]["mapper"] == "incremental"
     assert document["model"]["mapper"] == "incremental"
     assert poses_entry(real2sim(tmp_path, *command, "--json"))["status"] == "unchanged"
+
+    # Back to global: the recorded run is reused, and the model it names is still its own
+    # (one model folder for every mapper used to hold the incremental one by then).
+    back = ["poses", placed.parent, "--workspace", found.root, "--mapper", "global"]
+    assert poses_entry(real2sim(tmp_path, *back, "--json"))["status"] == "unchanged"
+    first_file = found.output_in_chain(placed, "poses")
+    assert first_file is not None
+    for path in (first_file, poses_file):
+        placed_by = documents.read_document(path, expected="poses")["model"]
+        model = read_model(found.root / "colmap" / placed_by["path"])
+        assert int(model.num_points3D()) == placed_by["points"], placed_by["mapper"]
+        assert len(model.reg_image_ids()) == placed_by["images"], placed_by["mapper"]
 
 
 def real2sim(cwd: Path, *arguments: Any) -> subprocess.CompletedProcess[str]:

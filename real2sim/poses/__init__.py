@@ -49,6 +49,7 @@ from real2sim.poses.colmap import (
     Phase,
     Progress,
     min_model_size,
+    model_folder,
 )
 from real2sim.poses.colmap import _colmap_log as _colmap_log
 from real2sim.poses.colmap import _no_model_message as _no_model_message
@@ -118,6 +119,7 @@ __all__ = [
     "draw_top_down",
     "estimate_up",
     "min_model_size",
+    "model_folder",
     "model_points",
     "nearby_limit",
     "opencv_to_opengl",

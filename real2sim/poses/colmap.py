@@ -34,6 +34,17 @@ DATABASE_KEY_NAME = "database.key"  # what database.db's features and matches we
 CALIBRATED_DATABASE_NAME = "database-calibrated.db"  # global mapping's copy, see _map_global
 SPARSE_DIRNAME = "sparse"
 MODEL_DIRNAME = "model"
+"""Where models were kept before each had its own folder (documents may still name it)."""
+
+
+def model_folder(key: str) -> str:
+    """The folder (in the work directory) of the model made with reconstruction ``key``: one
+    per key, so that a poses document reused after another mapper or other options ran still
+    names the model it was made from (one folder for all let a switch back read another
+    mapper's points)."""
+    return f"{MODEL_DIRNAME}-{key[:16]}"
+
+
 STAGING_DIRNAME = "images"
 LOG_NAME = "colmap.log"
 STATE_NAME = "reconstruction.json"  # see real2sim.poses.state
@@ -406,17 +417,18 @@ class _Mapped:
 
 
 def _reconstruct(
-    job: _ColmapJob, database_key: str, force: bool
+    job: _ColmapJob, database_key: str, force: bool, key: str
 ) -> tuple[list[dict[str, Any]], dict[str, int], list[str]]:
-    """Run COLMAP; write the largest model to ``work_dir/model``. The models found (largest
-    first, the kept one marked), the feature count of every photo, the mapper's warnings.
+    """Run COLMAP; write the largest model to ``work_dir/model-<key>`` (:func:`model_folder`).
+    The models found (largest first, the kept one marked), the feature count of every photo,
+    the mapper's warnings.
 
     The features and matches in database.db are used again when they were made from
     ``database_key`` (the same photos and options but the mapper), unless ``force``."""
     photos, work_dir = job.photos, job.work_dir
     database = work_dir / DATABASE_NAME
     sparse = work_dir / SPARSE_DIRNAME
-    model_dir = work_dir / MODEL_DIRNAME
+    model_dir = work_dir / model_folder(key)
     log_file = work_dir / LOG_NAME
     (work_dir / STATE_NAME).unlink(missing_ok=True)
     reuse = not force and _database_made_from(work_dir, database_key)

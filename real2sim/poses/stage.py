@@ -15,12 +15,12 @@ from real2sim.pipeline import Inputs, Output
 from real2sim.poses.cameras import _camera_groups, _CameraGroup, _Photo, _photos
 from real2sim.poses.colmap import (
     LOG_NAME,
-    MODEL_DIRNAME,
     Phase,
     Progress,
     _CameraPoses,
     _ColmapJob,
     _timed,
+    model_folder,
 )
 from real2sim.poses.geometry import CONVENTIONS, _Frame, estimate_up, rotation_between
 from real2sim.poses.graph import (
@@ -199,7 +199,7 @@ def _graph_result(
     """The graph, the poses and the warnings made from the kept model (see :func:`run`)."""
     import pycolmap
 
-    model_dir = work_dir / MODEL_DIRNAME
+    model_dir = work_dir / model_folder(state["key"])
     model = pycolmap.Reconstruction(str(model_dir))
     cameras = _CameraPoses.of(model, photos)
     node_centres = node_centres_from_cameras(graph, photos, cameras.centres)
@@ -249,7 +249,7 @@ def _graph_result(
         "position_frame": frame.describe(),
         "scale": scale_info,
         "model": {
-            "path": MODEL_DIRNAME,
+            "path": model_folder(state["key"]),
             "mapper": config.mapper,
             "images": registered,
             "points": int(model.num_points3D()),

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 from real2sim import documents
 from real2sim.errors import Real2SimError
 from real2sim.poses.cameras import CAMERA_MODEL, _CameraGroup, _Photo
-from real2sim.poses.colmap import MODEL_DIRNAME, STATE_NAME, _ColmapJob, _reconstruct
+from real2sim.poses.colmap import STATE_NAME, _ColmapJob, _reconstruct, model_folder
 
 if TYPE_CHECKING:
     from real2sim.poses.stage import PosesConfig
@@ -59,7 +59,7 @@ def _load_state(work_dir: Path, key: str) -> dict[str, Any] | None:
     none or it cannot be trusted (damaged, another version, an older private format): the
     model is then made again."""
     path = work_dir / STATE_NAME
-    if not path.is_file() or not (work_dir / MODEL_DIRNAME / "images.bin").is_file():
+    if not path.is_file() or not (work_dir / model_folder(key) / "images.bin").is_file():
         return None
     try:
         state = documents.read_document(path, expected=STATE_KIND)
@@ -104,7 +104,7 @@ def _recover_model(job: _ColmapJob, force: bool) -> tuple[dict[str, Any], bool]:
     state = None if force else _load_state(job.work_dir, key)
     if state is not None:
         return state, True
-    models, features, mapping_warnings = _reconstruct(job, database_key, force)
+    models, features, mapping_warnings = _reconstruct(job, database_key, force, key)
     state = _new_state(job, key, models, features, mapping_warnings)
     _write_state(job.work_dir, state)
     return state, False
