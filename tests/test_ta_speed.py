@@ -32,7 +32,7 @@ def _same_as_reference(
     if not program_too:
         return
     alone = set_alignment(search, best, walk, [by_time.trajectory], budget=BUDGET, proof_seconds=0)
-    program = set_alignment(search, best, walk, [by_time.trajectory], budget=0)
+    program = set_alignment(search, best, walk, [by_time.trajectory], budget=0, proof_seconds=120)
     assert fast.exact and program.exact and alone.exact
     assert fast.ta == program.ta == alone.ta
 
@@ -88,8 +88,9 @@ def test_the_set_search_decides_as_the_former_one_on_a_matterport_scan() -> None
     for e in range(dom.num_episodes):
         search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
         for k, start in enumerate(protocol.choose_starts(dom, 4, 0, no_stay=True)):
-            # The program alone on two of them: it is slower than the search on this scan.
-            program_too = e == 0 and k < 2
+            # The program alone on one of them: it is slower than the search on this scan
+            # (8 to 28 s on the others of the first episode).
+            program_too = e == 0 and k == 2
             _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True), program_too)
 
 

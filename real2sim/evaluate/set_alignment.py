@@ -25,7 +25,7 @@ the search can expand 10^5 prefixes to prove an incumbent it found in its first 
 those in well under a second, but its relaxation is loose where many optimal trajectories
 spread over a large graph (QUCTc6BB5sX: over a minute where the search needs 0.1 s). So they
 take turns on one incumbent (:data:`TURNS`): the search to 10,000 expansions (most solves end
-there, in milliseconds), the program for 0.5 s, the search to 60,000, the program for 3 s, the
+there, in milliseconds), the program for 1 s, the search to 60,000, the program for 3 s, the
 search to :data:`BUDGET`, then the program for the rest of its time. Only if both run out is
 the best found returned with ``exact`` False (a lower bound), and the run says how many such
 episodes there were. ``proof_seconds=0`` gives the search alone (the former method).
@@ -67,7 +67,7 @@ class SetAlignment:
         return self.shared / self.size
 
 
-TURNS = ((10_000, 0.5), (60_000, 3.0))
+TURNS = ((10_000, 1.0), (60_000, 3.0))
 """(expansions the search may have made in all, seconds the integer program then gets) before
 the last turns (the search to :data:`BUDGET`, the program to ``proof_seconds``). Most solves end
 in the search's first turn, in milliseconds; most of the rest in the program's first, well
