@@ -431,7 +431,7 @@ def test_evaluate_runs_the_protocol_and_writes_its_outputs(
     inferences = report.paper_inferences(results)
     assert len(inferences) == 4
     assert all(set(item) == {"claim", "holds", "evidence"} for item in inferences)
-    # Camping is checked on the untrained agents (the paper's LLM agents are not reproduced).
+    # Camping is checked on the untrained agents (the paper's LLM agents are not in this run).
     assert "zero-shot agents here: random, oracle, tap" in inferences[1]["evidence"]
     assert inferences[1]["holds"] in (True, False)
 

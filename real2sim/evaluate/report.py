@@ -39,6 +39,9 @@ TA_LINES: dict[str, str] = {
     "set": "TA = max over the optimal trajectories tau* of |nodes of tau and tau*| / |nodes of "
     "tau*|, whenever each was there (ta_set).",
 }
+ZERO_SHOT_AGENTS = ("random", "oracle", "tap", "llm", "tap-llm", "lgx-embed", "tap-lgx-embed")
+"""The agents that are not trained, which the paper's camping inference is about."""
+
 SR_LINE = (
     "SR = objects the agent found / the most any trajectory finds (|O*|, the exact optimum "
     "under the same moves), per episode, averaged."
@@ -367,7 +370,12 @@ def paper_inferences(results: Mapping[str, Any]) -> list[dict[str, Any]]:
 
     pairs = [
         (tap, base)
-        for tap, base in (("tap-ppo", "ppo"), ("tap", "oracle"))
+        for tap, base in (
+            ("tap-ppo", "ppo"),
+            ("tap", "oracle"),
+            ("tap-llm", "llm"),
+            ("tap-lgx-embed", "lgx-embed"),
+        )
         if tap in agents and base in agents
     ]
     verdicts = []
@@ -386,15 +394,23 @@ def paper_inferences(results: Mapping[str, Any]) -> list[dict[str, Any]]:
             "evidence": (
                 "mean |RCS| of SR and TA, average column: " + "; ".join(evidence)
                 if evidence
-                else "needs tap-ppo with ppo, or tap with oracle"
+                else "needs a TAP agent with its base: tap-ppo with ppo, tap with oracle, tap-llm "
+                "with llm or tap-lgx-embed with lgx-embed"
             ),
         }
     )
 
-    # The paper's zero-shot agents are LLMs (not reproduced here); ours are the agents that are
-    # not trained: random, oracle, tap. The paper's evidence is the signature SR RCS > 0 with
-    # TA RCS < 0 (more objects in DOMs, less overlap with Pi*), seen for LLM in one scenario.
-    zero_shot = [a for a in agents if a in ("random", "oracle", "tap")]
+    # The paper's zero-shot agents are its LLM agents (llm, tap-llm here, given an endpoint);
+    # the offline stand-ins and the other untrained agents count too. The paper's evidence is
+    # the signature SR RCS > 0 with TA RCS < 0 (more objects in DOMs, less overlap with Pi*),
+    # seen for LLM in one scenario.
+    zero_shot = [a for a in agents if a in ZERO_SHOT_AGENTS]
+    if any(a in ("llm", "tap-llm") for a in zero_shot):
+        llm_note = ""
+    elif any(a in ("lgx-embed", "tap-lgx-embed") for a in zero_shot):
+        llm_note = " (lgx-embed stands in for the paper's LLM agents offline)"
+    else:
+        llm_note = " (the paper's LLM agents are not in this run)"
     signatures: dict[str, list[str]] = {}
     for agent in zero_shot:
         for scenario in dynamic:
@@ -408,9 +424,8 @@ def paper_inferences(results: Mapping[str, Any]) -> list[dict[str, Any]]:
             "but less overlap with Pi* (TA RCS < 0)",
             "holds": (len(signatures) > len(zero_shot) / 2) if zero_shot and dynamic else None,
             "evidence": (
-                f"zero-shot agents here: {', '.join(zero_shot) or 'none'} (the paper's LLM agents "
-                "are not reproduced); the signature appears for "
-                + ("; ".join(shown) if shown else "none of them")
+                f"zero-shot agents here: {', '.join(zero_shot) or 'none'}{llm_note}; the "
+                "signature appears for " + ("; ".join(shown) if shown else "none of them")
             ),
         }
     )
