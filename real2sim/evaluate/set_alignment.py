@@ -26,9 +26,10 @@ those in well under a second, but its relaxation is loose where many optimal tra
 spread over a large graph (QUCTc6BB5sX: over a minute where the search needs 0.1 s). So they
 take turns on one incumbent (:data:`TURNS`): the search to 10,000 expansions (most solves end
 there, in milliseconds), the program for 1 s, the search to 60,000, the program for 3 s, the
-search to :data:`BUDGET`, then the program for the rest of its time. Only if both run out is
-the best found returned with ``exact`` False (a lower bound), and the run says how many such
-episodes there were. ``proof_seconds=0`` gives the search alone (the former method).
+search to :data:`BUDGET`, then the program for the rest of its time (none by default). Only
+if both run out is the best found returned with ``exact`` False (a lower bound), and the run
+says how many such episodes there were. ``proof_seconds=0`` gives the search alone (the former
+method).
 """
 
 from __future__ import annotations

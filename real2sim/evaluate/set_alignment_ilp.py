@@ -33,7 +33,7 @@ from typing import Any
 
 from real2sim.evaluate.optimum import EpisodeSearch, Optimum
 
-TIME_LIMIT_SECONDS = 10.0
+TIME_LIMIT_SECONDS = 4.0
 """What the program may spend on one (start, episode) in all; past it (and past the search's
 budget) the best found is returned, inexact."""
 
