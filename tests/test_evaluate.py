@@ -481,3 +481,30 @@ def test_results_of_separate_runs_merge_into_one_table(small_doms: dict[str, Any
         r["sr"] for r in merged["records"] if r["agent"] == "oracle" and r["scenario"] == "routine"
     ]
     assert cell["dom"] == pytest.approx(100 * sum(pooled) / len(pooled))
+
+
+def test_the_inferences_count_the_llm_agents_and_their_stand_ins_as_zero_shot() -> None:
+    """lgx-embed is untrained: camping is checked on it, and TAP's pair is (tap-lgx-embed,
+    lgx-embed). Records made up so that the zero-shot agent camps (SR up, TA down in DOMs)."""
+    from real2sim.evaluate import aggregate
+
+    def record(agent: str, scenario: str, sr: float, ta: float) -> dict[str, Any]:
+        return {"agent": agent, "scenario": scenario, "sr": sr, "ta": ta}
+
+    scenarios = ["static", "random", "semi-routine", "routine"]
+    records = [
+        record(agent, scenario, 0.2 if scenario == "static" else 0.5, ta)
+        for agent in ("lgx-embed", "tap-lgx-embed")
+        for scenario in scenarios
+        for ta in ([0.4] if scenario == "static" else [0.3 if agent == "lgx-embed" else 0.35])
+    ]
+    agents = ["lgx-embed", "tap-lgx-embed"]
+    results = {
+        "params": {"agents": agents, "scenarios": scenarios},
+        "table": aggregate.navigation_table(records, agents, scenarios),
+    }
+    tap, camping = report.paper_inferences(results)[:2]
+    assert "tap-lgx-embed" in tap["evidence"] and tap["holds"] is True
+    assert "zero-shot agents here: lgx-embed, tap-lgx-embed" in camping["evidence"]
+    assert "stands in for the paper's LLM agents" in camping["evidence"]
+    assert camping["holds"] is True
