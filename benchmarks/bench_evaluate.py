@@ -125,6 +125,7 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
     print(
         f"== navigation table: {len(names)} scans, agents {args.agents}, starts {args.starts}, "
         f"episodes {args.episodes}, T=30, PPO steps {args.train_steps}"
+        + (f" on {args.envs} envs each" if args.envs != 1 else "")
         + (", PPO moves sampled" if args.sample_policies else "")
     )
     results = []
@@ -142,6 +143,8 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
         params["static_seed"] = args.static_seed
     if args.sample_policies:
         params["sample_policies"] = True
+    if args.envs != 1:
+        params["n_envs"] = args.envs
     for name in names:
         saved = args.out / f"scan-{name}.results.json" if args.out is not None else None
         if saved is not None and saved.is_file():
@@ -218,6 +221,7 @@ def _options(args: argparse.Namespace) -> dict:
         "workers": args.workers,
         "ta_set": not args.skip_ta_set,
         "executor": args.executor,
+        "n_envs": args.envs,
     }
 
 
@@ -407,6 +411,7 @@ def main() -> None:
         "--denominators", action="store_true", help="SR against bounded searches (random, oracle)"
     )
     parser.add_argument("--workers", type=int, default=1, help="processes per scan's work plan")
+    parser.add_argument("--envs", type=int, default=1, help="environments per learned policy")
     parser.add_argument("--executor", default="local", help="local or ray")
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument(

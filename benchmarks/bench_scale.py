@@ -1,8 +1,8 @@
 """Benchmark: training throughput with n_envs and exact TA time, each against today's path.
 
 1. Env steps per second of training one tap-ppo policy on Z6MFQCViBuw (paper rules: no stay)
-   with n_envs 1 (SB3's own loop over one gymnasium env: today's path) and 4 / 8 / 16 (the
-   numpy environments), in one run.
+   as before this issue (one env, SB3's own loop, torch.distributions' checks on), then with
+   n_envs 1 (checks off) and 4 / 8 / 16 (the numpy environments, fused Adam), in one run.
 2. Exact TA per (start, episode) under random transit, paper object set, a random walk's
    trajectory: ta_time, and ta_set now (search, then the integer program) against the former
    search alone, same values checked.
@@ -33,15 +33,34 @@ def training_throughput(document: dict, steps: int, counts: list[int]) -> None:
     dom = DomView(domify.run(domify.DomifyConfig(steps=30, episodes=20, seed=0), document).document)
     print(f"== training one tap-ppo policy, {steps} env steps, {len(dom.node_ids)} nodes")
     env.train_policy(dom, env.TrainingConfig(steps=256, no_stay=True, n_envs=1))  # imports
-    base = None
+    base = _former_one_env_rate(dom, steps)
+    print(f"former 1 env: {base:>6.0f} env steps/s  (before this issue: checks on)", flush=True)
     for n_envs in counts:
         config = env.TrainingConfig(steps=steps, no_stay=True, n_envs=n_envs)
         began = time.perf_counter()
         env.train_policy(dom, config)
         rate = steps / (time.perf_counter() - began)
-        base = base or rate
-        label = "today's path" if n_envs == 1 else f"{rate / base:.2f}x"
-        print(f"n_envs {n_envs:>2}: {rate:>6.0f} env steps/s  ({label})", flush=True)
+        print(f"n_envs {n_envs:>2}:   {rate:>6.0f} env steps/s  ({rate / base:.2f}x)", flush=True)
+
+
+def _former_one_env_rate(dom: DomView, steps: int) -> float:
+    """Env steps/s of one env as trained before this issue: torch.distributions' argument
+    checks on (the weights are the same bit for bit; only the time differs)."""
+    import torch
+
+    class ChecksOn(env._TorchThreads):
+        def __enter__(self) -> None:
+            super().__enter__()
+            torch.distributions.Distribution.set_default_validate_args(True)
+
+    current = env._TorchThreads
+    env._TorchThreads = ChecksOn  # type: ignore[misc]
+    try:
+        began = time.perf_counter()
+        env.train_policy(dom, env.TrainingConfig(steps=steps, no_stay=True, n_envs=1))
+        return steps / (time.perf_counter() - began)
+    finally:
+        env._TorchThreads = current  # type: ignore[misc]
 
 
 def paper_random_dom(document: dict, episodes: int) -> DomView:

@@ -1,7 +1,8 @@
 """Training on several environments at once (issue 17, item 1): the numpy-stepped environments
 give the single environment's rewards, observations and masks bit for bit; training with them
-is seeded; a policy records its ``n_envs`` and is not reused for another; and a policy trained
-with ``n_envs=4`` learns as well as the single-env one at the same number of env steps.
+is seeded; a policy records its ``n_envs`` and is not reused for another; the lean update
+computes sb3-contrib's quantities; and a policy trained with ``n_envs=4`` learns as well as the
+single-env one at the same number of env steps.
 
 Runs on the small Matterport3D scan in ../shared (skipped without it).
 """
@@ -143,6 +144,46 @@ def test_an_n_envs_that_does_not_divide_the_rollout_is_refused(
         env.train_policy(small_dom, config)
 
 
+def test_the_lean_update_computes_what_sb3_contribs_does(small_dom: DomView) -> None:
+    """Values, log-probabilities and entropies of the one-normalisation pass against
+    sb3-contrib's own ``evaluate_actions`` on the same weights, masks and moves."""
+    import torch
+    from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+
+    from real2sim.evaluate.lean_policy import LeanMaskablePolicy
+
+    venv = vec_env.vec_environment(small_dom, rewards.REWARDS["tap-ppo"], 4, no_stay=True)
+    spaces = (venv.observation_space, venv.action_space)
+    torch.manual_seed(0)
+    lean = LeanMaskablePolicy(*spaces, lr_schedule=lambda _: 3e-4)
+    theirs = MaskableActorCriticPolicy(*spaces, lr_schedule=lambda _: 3e-4)
+    theirs.load_state_dict(lean.state_dict())
+    rng = np.random.default_rng(0)
+    nodes = len(small_dom.node_ids)
+    observations = torch.as_tensor(
+        rng.random((64, venv.observation_space.shape[0])), dtype=torch.float32
+    )
+    masks = rng.random((64, nodes)) < 0.3
+    masks[np.arange(64), rng.integers(0, nodes, 64)] = True  # every row allows a move
+    actions = torch.as_tensor([rng.choice(np.flatnonzero(row)) for row in masks])
+    ours = lean.evaluate_actions(observations, actions, masks)
+    expected = theirs.evaluate_actions(observations, actions, masks)
+    for mine, reference in zip(ours, expected, strict=True):
+        assert reference is not None
+        assert torch.allclose(mine, reference, atol=1e-5), (mine, reference)
+    values, log_prob, entropy = lean.evaluate_for_update(observations, actions, masks, False)
+    assert entropy is None and torch.equal(log_prob, ours[1]) and torch.equal(values, ours[0])
+
+
+def test_training_leaves_torch_as_it_found_it(small_dom: DomView) -> None:
+    """The argument checks are turned off only while training (and restored after)."""
+    import torch
+
+    assert torch.distributions.Distribution._validate_args
+    env.train_policy(small_dom, env.TrainingConfig(agent="ppo", steps=256, n_envs=4))
+    assert torch.distributions.Distribution._validate_args
+
+
 def _mean_return(dom: DomView, n_envs: int, seed: int) -> float:
     """The mean return over every (episode, start) of a tap-ppo policy after 6,144 env steps."""
     config = env.TrainingConfig("tap-ppo", steps=6144, seed=seed, no_stay=True, n_envs=n_envs)
@@ -153,8 +194,9 @@ def _mean_return(dom: DomView, n_envs: int, seed: int) -> float:
 
 def test_four_envs_learn_as_well_as_one_at_the_same_env_steps(small_dom: DomView) -> None:
     """The noise is the gap between two single-env seeds; four envs must land within it of
-    their mean (measured: one env 23.47 and 20.79 on seeds 0 and 1, four envs 23.23; an
-    untrained-for-long policy, one rollout, scores 18.6 to 22.9)."""
+    their mean (measured with the lean update: one env 23.47 and 20.79 on seeds 0 and 1, four
+    envs 23.20 and 23.19, eight 23.14 and 23.11; an untrained-for-long policy, one rollout,
+    scores 18.6 to 22.9)."""
     single = [_mean_return(small_dom, 1, seed) for seed in (0, 1)]
     four = _mean_return(small_dom, 4, 0)
     noise = abs(single[0] - single[1])

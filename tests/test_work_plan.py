@@ -85,6 +85,33 @@ def _without_seconds(path: Path) -> dict[str, object]:
     return {key: value for key, value in document.items() if key != "seconds"}
 
 
+def test_several_envs_train_on_workers_as_in_the_driver_and_are_recorded(
+    dom_files: list[str], serial: Path, tmp_path: Path
+) -> None:
+    """``--envs 4``: the same results serial and on two workers, ``params.n_envs`` 4, the
+    policies' documents say how they were trained, and the agents without policies score
+    as they did on one env."""
+    runs = []
+    for name, extra in (("serial", ()), ("workers", ("--workers", "2"))):
+        folder = tmp_path / name
+        folder.mkdir()
+        run = _evaluate(dom_files, folder, "--envs", "4", *extra, "-o", "run.results.json")
+        assert run.returncode == 0, run.stderr
+        runs.append(folder)
+    assert _results(runs[0]) == _results(runs[1])
+    results = json.loads(_results(runs[0]))
+    one_env = json.loads(_results(serial))
+    assert results["params"]["n_envs"] == 4 and "n_envs" not in one_env["params"]
+    for path in (runs[0] / "policies").glob("*.json"):
+        params = json.loads(path.read_text(encoding="utf-8"))["params"]
+        assert params["n_envs"] == 4 and params["update"] == "lean"
+
+    def unlearned(document: dict) -> list[dict]:
+        return [r for r in document["records"] if r["agent"] != "ppo"]
+
+    assert unlearned(results) == unlearned(one_env)
+
+
 def test_ray_with_an_injected_failure_gives_the_serial_results(
     dom_files: list[str], serial: Path, tmp_path: Path
 ) -> None:

@@ -238,8 +238,9 @@ def evaluate(
         typer.Option(
             "--envs",
             help="Environments each learned agent trains on at once: 1, 2, 4, 8, 16, 32 or 64 "
-            "(1 is SB3's own loop over one env; more are stepped together with numpy). A "
-            "policy trained with another --envs is another policy.",
+            "(1 is SB3's own loop over one env, as every recorded table; more are stepped "
+            "together with numpy and updated leaner: 8 trains about 3x faster). A policy "
+            "trained with another --envs is another policy.",
         ),
     ] = 1,
     workers: Annotated[

@@ -60,10 +60,19 @@ N_ENVS_CHOICES: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64)
 """``n_envs`` values that divide the rollout into equal parts per environment."""
 
 DEFAULT_N_ENVS = 1
-"""One env, SB3's own loop (the policies of every figure recorded so far). More envs collect
-steps faster, but PPO's update, which costs the same per step whatever ``n_envs`` is, dominates
-training here: benchmarks/bench_scale.py measured no gain on this 2-core machine under load
-(docs/evaluate.md), so the default stays what reproduces the recorded policies."""
+"""One env, SB3's own loop and update (the policies of every figure recorded so far). Eight
+envs with the lean update train 3.3x faster here at the same learning (docs/evaluate.md), but
+they are other policies: the default stays what reproduces the recorded ones."""
+
+
+LEAN_UPDATE = "lean"
+"""How several envs run PPO's update, named in their policies' key and params (``update``):
+torch's fused Adam (one kernel for all parameters, the same update rule) and
+:class:`~real2sim.evaluate.lean_policy.LeanMaskablePolicy`'s one-normalisation pass. Together
+they halve the update phase, which dominates training. One env keeps sb3-contrib's own pass and
+the per-tensor Adam: both round differently, and a one-env policy must stay the one every
+recorded figure was trained with. Several-env policies trained before it have another key and
+are trained again."""
 
 
 def check_n_envs(n_envs: int) -> None:
@@ -312,16 +321,22 @@ def training_params(config: TrainingConfig) -> dict[str, Any]:
         "no_stay": config.no_stay,
         "observe_objects": config.observe_objects,
         # Only when not 1: a one-env policy keeps the key (and file) it had before n_envs.
-        **({"n_envs": config.n_envs} if config.n_envs != 1 else {}),
+        **({"n_envs": config.n_envs, "update": LEAN_UPDATE} if config.n_envs != 1 else {}),
     }
 
 
 class _TorchThreads:
-    """Sets torch's thread count for a block and restores it."""
+    """Sets torch's thread count for a block, and turns off torch.distributions' argument
+    checks there; restores both.
+
+    The checks (every Categorical validates its logits, twice per masked distribution) cost a
+    quarter of a training run and change no number: the masks always allow a move, so the
+    logits they check are always valid. Measured bit-identical weights with and without."""
 
     def __init__(self, threads: int) -> None:
         self.threads = threads
         self.previous = 0
+        self.previous_checks = True
 
     def __enter__(self) -> None:
         import torch
@@ -329,11 +344,14 @@ class _TorchThreads:
         self.previous = torch.get_num_threads()
         if self.threads > 0:
             torch.set_num_threads(self.threads)
+        self.previous_checks = torch.distributions.Distribution._validate_args
+        torch.distributions.Distribution.set_default_validate_args(False)
 
     def __exit__(self, *exc: object) -> None:
         import torch
 
         torch.set_num_threads(self.previous)
+        torch.distributions.Distribution.set_default_validate_args(self.previous_checks)
 
 
 def _progress_callback(progress: Callable[[int, int], None], total: int) -> Any:
@@ -359,16 +377,23 @@ def _new_model(env: Any, seed: int, net_arch: Any = None) -> Any:
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.logger import Logger
 
-    policy_kwargs = {"net_arch": net_arch} if net_arch is not None else None
     n_envs = int(getattr(env, "num_envs", 1))
-    model = MaskablePPO(
-        "MlpPolicy",
+    policy_kwargs: dict[str, Any] = {"net_arch": net_arch} if net_arch is not None else {}
+    algorithm: Any = MaskablePPO
+    policy: Any = "MlpPolicy"
+    if n_envs != 1:  # LEAN_UPDATE
+        from real2sim.evaluate.lean_policy import LeanMaskablePolicy, LeanMaskablePPO
+
+        algorithm, policy = LeanMaskablePPO, LeanMaskablePolicy
+        policy_kwargs["optimizer_kwargs"] = {"fused": True}
+    model = algorithm(
+        policy,
         env,
         n_steps=ROLLOUT_STEPS // n_envs,
         seed=seed,
         device="cpu",
         verbose=0,
-        policy_kwargs=policy_kwargs,
+        policy_kwargs=policy_kwargs or None,
     )
     model.set_logger(Logger(folder=None, output_formats=[]))
     return model
@@ -383,9 +408,8 @@ def _stored_policy(
     size = len(dom.node_ids)
     inputs = observation_size(size, config.observe_objects)
     expected = policies.expected_model(inputs, size)
-    stored = policies.load(
-        files, key, expected, {"n_envs": config.n_envs} if config.n_envs != 1 else None
-    )
+    several = {"n_envs": config.n_envs, "update": LEAN_UPDATE} if config.n_envs != 1 else None
+    stored = policies.load(files, key, expected, several)
     if not isinstance(stored, policies.Stored):
         return stored
     env = _training_env(dom, config)

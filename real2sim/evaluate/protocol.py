@@ -514,6 +514,8 @@ def _results_document(
             **({} if config.ta_set else {"ta_set": False}),  # computed: the params it had
             "train_steps": config.train_steps if learning else None,
             "sample_policies": config.sample_policies if learning else None,
+            # Only when not 1, so a one-env run's document is as it always was.
+            **({"n_envs": config.n_envs} if learning and config.n_envs != 1 else {}),
         },
         inputs=input_entries,
         producer_info=documents.producer(**(_learning_versions() if learning else {})),

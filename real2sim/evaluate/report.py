@@ -140,7 +140,8 @@ def caption(results: Mapping[str, Any]) -> str:
     if params.get("train_steps"):
         tested = params.get("train_episodes")
         on = f"{tested} other episodes" if tested else "the tested episodes"
-        parts.append(f"learned agents: {params['train_steps']:,} MaskablePPO steps on {on}")
+        envs = f" ({params['n_envs']} envs each)" if params.get("n_envs", 1) != 1 else ""
+        parts.append(f"learned agents: {params['train_steps']:,} MaskablePPO steps{envs} on {on}")
     parts.append(f"TA read as {params.get('ta', 'time')}")
     if "perception" in params:
         parts.append(PERCEPTION_CAPTIONS[params["perception"]])
