@@ -164,6 +164,47 @@ def test_optimum_and_ta_equal_full_enumeration(
     _assert_matches_enumeration(_random_case(rng, nodes, steps, objects), rng)
 
 
+@PROPERTY
+@given(
+    seed=st.integers(0, 10**6),
+    nodes=st.integers(2, 6),
+    steps=st.integers(2, 6),
+    objects=st.integers(1, 9),
+)
+def test_the_object_aware_agreement_bound_holds_for_every_optimal_trajectory(
+    seed: int, nodes: int, steps: int, objects: int
+) -> None:
+    """At every timestep of every optimal trajectory, the agreement it still gains with the
+    agent's trajectory is at most what :class:`optimum._ObjectFuture` bounds for its state:
+    the bound prunes nothing the exact TA program needs."""
+    rng = random.Random(seed)
+    dom = DomView(_random_case(rng, nodes, steps, objects))
+    episode = dom.episode(0)
+    search = optimum.EpisodeSearch(episode)
+    for start in dom.node_ids:
+        value, optimal = optimum.brute_force(episode, start)
+        r = dom.node_index(start)
+        best = search.optimum(start)
+        suffix = search.suffix_sets(r, best.value)
+        every = list(optimum.enumerate_trajectories(episode, start))
+        agent = [dom.node_index(node) for node in rng.choice(every)]
+        bound = optimum._ObjectFuture.of(search, agent, suffix, r)
+        for tau in optimal:
+            path = [dom.node_index(node) for node in tau]
+            found = 0
+            for t, v in enumerate(path):
+                found |= episode.masks[t][v]
+                live = found & search.live(t, v)
+                dead = found.bit_count() - live.bit_count()
+                gained = sum(a == b for a, b in zip(path[t + 1 :], agent[t + 1 :], strict=True))
+                most = bound.bound(t, v, live, dead)
+                assert gained <= most, (tau, t)
+                assert not bound.prunes(t, v, live, dead, gained), (tau, t)
+                if most < -optimum._ObjectFuture.NONE:  # constrained: one more is pruned
+                    assert bound.prunes(t, v, live, dead, most + 1)
+        assert value == best.value
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_optimum_equals_enumeration_at_t8_with_the_vectorised_front(
     seed: int, monkeypatch: pytest.MonkeyPatch

@@ -31,7 +31,11 @@ suffix sets), so the TA program below and the trajectory listing never explore d
 the best agreement ``a`` with the agent's trajectory so far, restricted to states on optimal
 trajectories; ``(L, d, a)`` dominates ``(L', d', a')`` when ``a >= a'`` and ``d >= d' + |L' - L|``.
 The result is ``max a`` over final states with ``|S| = |O*|``: the largest number of timesteps at
-which an optimal trajectory is where the agent is.
+which an optimal trajectory is where the agent is. A beam of the same program gives a lower
+bound; the exact program then keeps only states whose agreement plus the most they can still
+gain reaches it plus one, the most being bounded twice: along any walk through optimal
+trajectories' nodes, and along walks that also find the objects the state still needs
+(:class:`_ObjectFuture`).
 
 Complexity: at most ``T * |V| * 2^K`` states for ``K`` reachable objects (the problem is an
 orienteering problem, NP-hard in general); in practice dominance and the bounds keep a few
@@ -51,8 +55,10 @@ from real2sim.evaluate.task import Episode
 BEAM_WIDTH = 4
 """States per node the beam search that bounds the optimum from below keeps."""
 
-ALIGNMENT_BEAM_WIDTH = 16
-"""States per node the beam search that bounds TA from below keeps."""
+ALIGNMENT_BEAM_WIDTH = 4
+"""States per node the beam search that bounds TA from below keeps. Measured over the ten scans
+(session 7): 4 is the fastest of 1 to 32 (1.3x faster than the former 16); its bound is as
+often the exact TA, and the exact program proves or corrects it either way."""
 
 _VECTOR_LIMIT = 64
 """Bitsets of at most this many objects fit numpy's uint64 for the vectorised test."""
@@ -116,6 +122,40 @@ class EpisodeSearch:
         self._live, self._findable, self._new = self._tables()
         self._suffix: dict[tuple[int, int], _Suffixes] = {}
         self._vector = len(self.dom.objects) <= _VECTOR_LIMIT
+        self._edge_arrays: tuple[Any, Any, Any] | None = None
+        self._found: Any = None
+
+    def _edges(self) -> tuple[Any, Any, Any]:
+        """(source, target) node-index arrays of every move, by source, and where each node's
+        moves begin (cached)."""
+        if self._edge_arrays is None:
+            import numpy as np
+
+            source = np.array([v for v, moves in enumerate(self.succ) for _ in moves], np.int64)
+            target = np.array([u for moves in self.succ for u in moves], dtype=np.int64)
+            begins = np.cumsum([0] + [len(moves) for moves in self.succ[:-1]])
+            # A last node without moves would begin past the end: reduceat needs an index in
+            # range (its result is overwritten as a node without moves).
+            begins = np.minimum(begins, max(len(target) - 1, 0))
+            self._edge_arrays = (source, target, begins)
+        return self._edge_arrays
+
+    def _found_table(self) -> Any:
+        """(T, n, K) bools: is object k at node v at t (cached)."""
+        if self._found is None:
+            import numpy as np
+
+            count = len(self.dom.objects)
+            if count <= _VECTOR_LIMIT:
+                bits = np.array(self.masks, dtype=np.uint64)[..., None]
+                shifts = np.arange(count, dtype=np.uint64)
+                self._found = ((bits >> shifts) & np.uint64(1)).astype(bool)
+            else:
+                self._found = np.array(
+                    [[[bool(m >> k & 1) for k in range(count)] for m in row] for row in self.masks],
+                    dtype=bool,
+                ).reshape(self.steps, len(self.succ), count)
+        return self._found
 
     def clear_cache(self) -> None:
         """Forget the suffix sets kept for TA (they are per start; free them between starts)."""
@@ -192,12 +232,14 @@ class EpisodeSearch:
         suffix: _Suffixes | None = None,
         agreement_floor: int = 0,
         agreement_future: list[list[int]] | None = None,
+        object_future: _ObjectFuture | None = None,
     ) -> list[dict[int, list[_State]]]:
         """The forward program; every layer maps node -> its non-dominated states.
 
         ``threshold``: drop states whose object bound is below it; ``suffix``: drop states no
         suffix completes to the optimum; ``agreement_floor`` with ``agreement_future``: drop
-        states whose agreement plus the most they can still gain is below the floor.
+        states whose agreement plus the most they can still gain is below the floor (and, with
+        ``object_future``, the most they can gain while finding the objects they still need).
         """
         succ, masks, live, new = self.succ, self.masks, self._live, self._new
         start_bits = masks[0][r]
@@ -244,6 +286,10 @@ class EpisodeSearch:
                 items = []
                 for (live_found, dead), (agree, parent) in bucket.items():
                     if agree < need:
+                        continue
+                    if object_future is not None and object_future.prunes(
+                        t + 1, u, live_found, dead, agreement_floor - agree
+                    ):
                         continue
                     count = live_found.bit_count()
                     bound = dead + count + min((keep & ~live_found).bit_count(), cap)
@@ -413,10 +459,18 @@ class EpisodeSearch:
         # can be. Lower bound: a beam search that only keeps states on optimal trajectories
         # (so it always ends in one). The exact program then only keeps states that can beat it.
         future = self._agreement_future(agent, suffix)
-        upper = (1 if agent[0] == r else 0) + future[0][r]
+        start_agree = 1 if agent[0] == r else 0
+        upper = start_agree + future[0][r]
         layers = self._forward(r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix)
         lower, best = self._best_agreement(layers, optimum.value)
         states = 0
+        by_object = None
+        if lower < upper:  # the object-aware bound costs a little: only when it can help
+            by_object = _ObjectFuture.of(self, agent, suffix, r)
+            start_bits = self.masks[0][r]
+            start_live = start_bits & self._live[0][r]
+            start_dead = start_bits.bit_count() - start_live.bit_count()
+            upper = min(upper, start_agree + by_object.bound(0, r, start_live, start_dead))
         if lower < upper:
             layers = self._forward(
                 r,
@@ -425,6 +479,7 @@ class EpisodeSearch:
                 suffix=suffix,
                 agreement_floor=lower + 1,
                 agreement_future=future,
+                object_future=by_object,
             )
             states = sum(len(states_at) for layer in layers for states_at in layer.values())
             if layers[-1]:
@@ -562,6 +617,104 @@ def _maximal(bucket: dict[int, int], vector: bool) -> list[tuple[int, int]]:
     ]
     items.sort(key=_count_first, reverse=True)
     return [(item[3], item[2]) for item in _front(items, vector)]
+
+
+class _ObjectFuture:
+    """An object-aware bound on the agreement a TA state can still gain.
+
+    ``future[t][v]`` (:meth:`EpisodeSearch._agreement_future`) ignores the objects, so on a
+    large graph it bounds almost every state by T: the exact program then proves the beam's
+    answer over tens of thousands of states. Here ``gain[t][v][o]`` is the most agreement after
+    ``t`` of a walk from ``v`` through the optimal trajectories' nodes that finds object ``o``
+    after ``t``. A state that has found ``d + |L|`` objects must find ``need = |O*| - d - |L|``
+    more among ``live(t, v) - L``; whichever it finds, its agreement is at most the smallest
+    of their ``gain``, so at most the ``need``-th largest ``gain`` among those candidates.
+    One backward program per (trajectory, start), in numpy: objects x edges per timestep.
+
+    A state is tested with one AND and a popcount: ``levels(t, v)[g]`` is the set of objects
+    whose ``gain`` is at least ``g`` (built when (t, v) is first met)."""
+
+    NONE = -(10**6)
+    """``gain`` of an object no walk from there finds."""
+
+    def __init__(self, value: int, objects: list[int], gain: Any, live: list[list[int]]) -> None:
+        self.value = value
+        self.objects = objects
+        self.gain = gain  # (T, n, K) int64, or None when nothing constrains
+        self.live = live
+        self.top = int(gain.shape[0]) if gain is not None else 0  # gains are at most T - 1
+        self._levels: dict[tuple[int, int], list[int]] = {}
+
+    @classmethod
+    def of(
+        cls, search: EpisodeSearch, agent: Sequence[int], suffix: _Suffixes, r: int
+    ) -> _ObjectFuture:
+        import numpy as np
+
+        reachable = search._live[0][r]
+        objects = [k for k in range(reachable.bit_length()) if reachable >> k & 1]
+        steps, n = search.steps, len(search.succ)
+        source, target, begins = search._edges()
+        if not len(source) or not objects:  # a bound that never prunes (value 0)
+            return cls(0, [], None, search._live)
+        found = search._found_table()[:, :, objects]  # (T, n, K)
+        on = np.zeros((steps, n), dtype=bool)
+        for t, layer in enumerate(suffix.layers):
+            on[t, list(layer)] = True
+        none = cls.NONE
+        moves_none = np.array([not moves for moves in search.succ], dtype=bool)
+        every = np.zeros(n, dtype=np.int64)  # the most agreement after t, any walk
+        gains = np.full((steps, n, len(objects)), none, dtype=np.int64)
+        for t in range(steps - 2, -1, -1):
+            gain = gains[t + 1]
+            usable = on[t, source] & on[t + 1, target]
+            step = (target == agent[t + 1]).astype(np.int64)
+            through_every = np.where(usable, step + every[target], none)
+            through = np.where(found[t + 1][target], every[target][:, None], gain[target])
+            through = np.where(usable[:, None], through + step[:, None], none)
+            # Edges are grouped by source: the best per node is a segmented maximum.
+            every = np.maximum.reduceat(through_every, begins)
+            best = np.maximum(np.maximum.reduceat(through, begins, axis=0), none)
+            every[moves_none] = none  # reduceat reads a node without moves as the next's
+            best[moves_none] = none
+            gains[t] = best
+        return cls(suffix.value, objects, gains, search._live)
+
+    def levels(self, t: int, v: int) -> list[int]:
+        """``[g]``: the objects (bits) whose gain from (t, v) is at least ``g``, g = 0..T."""
+        key = (t, v)
+        known = self._levels.get(key)
+        if known is None:
+            top = self.top
+            by_gain = [0] * (top + 1)
+            for k, gain in zip(self.objects, self.gain[t, v].tolist(), strict=True):
+                if gain >= 0:
+                    by_gain[min(gain, top)] |= 1 << k
+            for g in range(top - 1, -1, -1):
+                by_gain[g] |= by_gain[g + 1]
+            known = self._levels[key] = by_gain
+        return known
+
+    def prunes(self, t: int, v: int, live_found: int, dead: int, wanted: int) -> bool:
+        """Can a state at (t, v) with ``(L, d)`` not gain ``wanted`` agreement after t?"""
+        need = self.value - dead - live_found.bit_count()
+        if need <= 0:
+            return False
+        levels = self.levels(t, v)
+        at_least = levels[min(max(wanted, 0), self.top)] if wanted <= self.top else 0
+        return (self.live[t][v] & ~live_found & at_least).bit_count() < need
+
+    def bound(self, t: int, v: int, live_found: int, dead: int) -> int:
+        """The most agreement after ``t`` of a state at (t, v) with ``(L, d)``."""
+        need = self.value - dead - live_found.bit_count()
+        if need <= 0:
+            return -self.NONE  # no object constrains it: no bound from here
+        candidates = self.live[t][v] & ~live_found
+        levels = self.levels(t, v)
+        for g in range(self.top, -1, -1):
+            if (candidates & levels[g]).bit_count() >= need:
+                return g
+        return self.NONE
 
 
 def _is_walk(trajectory: Sequence[int], succ: Sequence[Sequence[int]], start: int) -> bool:
