@@ -99,7 +99,13 @@ def ta_times(document: dict, episodes: int, starts: int) -> dict[str, list[float
             times["ta_set"].append(time.perf_counter() - began)
             began = time.perf_counter()
             former = set_alignment(
-                search, best, walk, [by_time.trajectory], budget=BUDGET, proof_seconds=0
+                search,
+                best,
+                walk,
+                [by_time.trajectory],
+                budget=BUDGET,
+                proof_seconds=0,
+                object_reach=False,
             )
             times["ta_set former"].append(time.perf_counter() - began)
             inexact["former"] += not former.exact

@@ -10,6 +10,7 @@ Matterport3D cases need ../shared and skip without it.
 
 from __future__ import annotations
 
+import importlib
 import itertools
 import json
 import os
@@ -31,6 +32,8 @@ from real2sim.evaluate.set_alignment import set_alignment, set_alignment_by_defi
 from real2sim.evaluate.task import DomView
 
 PROPERTY = settings(max_examples=60, deadline=None, derandomize=True)
+# The module (``real2sim.evaluate.set_alignment`` is also the function's name in the package).
+set_alignment_module = importlib.import_module("real2sim.evaluate.set_alignment")
 SMALL_SCAN = "8194nk5LbLH"  # 20 nodes
 LARGER_SCAN = "Z6MFQCViBuw"  # 58 nodes
 
@@ -224,6 +227,50 @@ def test_ta_set_and_ta_time_equal_brute_force(
                 by_program = set_alignment(search, best, agent, budget=0)
                 assert by_program.exact and by_program.trajectory in optimal
                 assert by_program.ta == pytest.approx(by_definition)
+                # The search alone, bounded by where the needed objects let it go from its
+                # first expansion on (in runs: after its first turn).
+                with pytest.MonkeyPatch.context() as patch:
+                    patch.setattr(set_alignment_module, "TURNS", ((1, 0.0),))
+                    tightened = set_alignment(search, best, agent, proof_seconds=0)
+                assert tightened.exact and tightened.trajectory in optimal
+                assert tightened.ta == pytest.approx(by_definition)
+
+
+@PROPERTY
+@given(
+    seed=st.integers(0, 10**6),
+    nodes=st.integers(2, 6),
+    steps=st.integers(2, 6),
+    objects=st.integers(1, 8),
+)
+def test_every_optimal_trajectory_stays_where_its_needed_objects_let_it(
+    seed: int, nodes: int, steps: int, objects: int
+) -> None:
+    """The set search's object-aware reach never excludes a node an optimal trajectory
+    visits later: it prunes nothing the exact search needs."""
+    rng = random.Random(seed)
+    dom = _random_dom(rng, nodes, steps, objects)
+    episode = dom.episode(0)
+    search = optimum.EpisodeSearch(episode)
+    for start in dom.node_ids:
+        _, optimal = optimum.brute_force(episode, start)
+        best = search.optimum(start)
+        r = dom.node_index(start)
+        suffix = search.suffix_sets(r, best.value)
+        plain = set_alignment_module._future_nodes(search, suffix)
+        reach = set_alignment_module._ObjectReach.of(search, suffix, r)
+        for tau in optimal:
+            path = [dom.node_index(node) for node in tau]
+            found = 0
+            for t, v in enumerate(path):
+                found |= episode.masks[t][v]
+                live = found & search.live(t, v)
+                dead = found.bit_count() - live.bit_count()
+                later = 0
+                for u in path[t + 1 :]:
+                    later |= 1 << u
+                allowed = reach.reach(t, v, live, dead, plain)
+                assert later & ~allowed == 0, (tau, t)
 
 
 def test_a_set_alignment_out_of_budget_is_a_lower_bound_and_says_so() -> None:

@@ -44,7 +44,7 @@ thousand to a few tens of thousands (see docs/evaluate.md for measured times).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any
@@ -122,6 +122,7 @@ class EpisodeSearch:
         self._live, self._findable, self._new = self._tables()
         self._suffix: dict[tuple[int, int], _Suffixes] = {}
         self._vector = len(self.dom.objects) <= _VECTOR_LIMIT
+        self._derived: dict[Any, Any] = {}
         self._edge_arrays: tuple[Any, Any, Any] | None = None
         self._found: Any = None
 
@@ -160,6 +161,14 @@ class EpisodeSearch:
     def clear_cache(self) -> None:
         """Forget the suffix sets kept for TA (they are per start; free them between starts)."""
         self._suffix.clear()
+        self._derived.clear()
+
+    def derived(self, key: Any, build: Callable[[], Any]) -> Any:
+        """What ``build`` makes for ``key``, kept with the suffix sets (a start's tables that
+        every agent's TA uses; forgotten by :meth:`clear_cache`)."""
+        if key not in self._derived:
+            self._derived[key] = build()
+        return self._derived[key]
 
     # ------------------------------------------------------------------ per-episode tables
 

@@ -111,13 +111,16 @@ def set_alignment(
     budget: int = BUDGET,
     reference: bool = False,
     proof_seconds: float = TIME_LIMIT_SECONDS,
+    object_reach: bool = True,
 ) -> SetAlignment:
     """The exact node-set TA of ``trajectory`` (module docstring); ``candidates`` are optimal
     trajectories to start from (any that is not optimal is ignored). The search may expand
     ``budget`` prefixes and the integer program spend ``proof_seconds`` in all, in turns
     (:data:`TURNS`, then the rest of each);
-    ``proof_seconds=0`` is the former search alone. ``reference`` runs the former dominance
-    test (the same decisions, slower), kept for tests and benchmarks."""
+    ``proof_seconds=0`` is the search alone. After the search's first turn its bound also
+    knows where the needed objects let a continuation go (:class:`_ObjectReach`), unless
+    ``object_reach`` is False (with ``proof_seconds=0``: the former method). ``reference`` runs
+    the former dominance test (the same decisions, slower), kept for tests and benchmarks."""
     dom = search.dom
     if len(trajectory) != search.steps:
         raise InputError(
@@ -144,6 +147,8 @@ def set_alignment(
     for search_budget, proof_share, last in (*turns, (budget, proof_seconds, True)):
         if searcher.advance(search_budget):
             return best.result(dom.node_ids, searcher.expansions, True, prover.solves)
+        if object_reach:
+            searcher.tighten()
         seconds = min(proof_share, proof_left)
         if seconds <= 0:
             continue
@@ -217,8 +222,10 @@ class _Search:
         self.stack: list[tuple[int, int, int, int, Iterator[tuple[int, int]]]] = []
         self.path: list[int] = []
         r = search.dom.node_index(optimum.start)
+        self.start_index = r
         self.suffix = search.suffix_sets(r, optimum.value)
         self.reach = _future_nodes(search, self.suffix)
+        self.objects: _ObjectReach | None = None  # after the first turn: see tighten()
         self.memo: dict[tuple[int, int], list[tuple[int, int, int, int]]] = {}
         self.alive: dict[tuple[int, int, int], bool] = {}
         self.entries: dict[tuple[int, int], list[tuple[int, int]] | None] = {}
@@ -311,13 +318,28 @@ class _Search:
         self.entries[key] = entry
         return entry
 
-    def _cannot_beat(self, t: int, v: int, visited: int) -> bool:
+    def tighten(self) -> None:
+        """Bound by where the needed objects let a continuation go (:class:`_ObjectReach`)
+        from now on. Its tables cost about what a short search does, so the searches that end
+        in their first turn (most) do without; they are kept for the start's other agents."""
+        if self.objects is None:
+            search, suffix, r = self.search, self.suffix, self.start_index
+            self.objects = search.derived(
+                ("object reach", r, suffix.value), lambda: _ObjectReach.of(search, suffix, r)
+            )
+
+    def _reach(self, t: int, v: int, live: int, dead: int) -> int:
+        if self.objects is None:
+            return self.reach[t][v]
+        return self.objects.reach(t, v, live, dead, self.reach)
+
+    def _cannot_beat(self, t: int, v: int, visited: int, reach: int) -> bool:
         """No continuation of a prefix at (t, v) that visited ``visited`` beats the incumbent:
-        at best it visits a new agent node at each remaining step it can reach one."""
+        at best it visits a new agent node of ``reach`` at each remaining step."""
         agent_nodes = self.agent_nodes
         shared = (visited & agent_nodes).bit_count()
         size = visited.bit_count()
-        reachable = (self.reach[t][v] & agent_nodes & ~visited).bit_count()
+        reachable = (reach & agent_nodes & ~visited).bit_count()
         more = min(reachable, self.search.steps - 1 - t)
         return self.best.beats(shared + more, size + more)
 
@@ -325,11 +347,11 @@ class _Search:
         """Cannot beat the incumbent (bound), or another prefix dominates this one: at the same
         (t, v) it visited a superset of this one's agent nodes and a subset of its others, and
         found objects at least as good (``d' >= d + |L - L'|``, as in the optimum's search)."""
-        if self._cannot_beat(t, v, visited):
-            return True
-        agent_nodes = self.agent_nodes
         live = found & self.search.live(t, v)
         dead = found.bit_count() - live.bit_count()
+        if self._cannot_beat(t, v, visited, self._reach(t, v, live, dead)):
+            return True
+        agent_nodes = self.agent_nodes
         mine, not_others = visited & agent_nodes, ~visited | agent_nodes
         entries = self.memo.setdefault((t, v), [])
         # Entries hold complements (~theirs, ~their_live): one AND per test instead of two
@@ -348,11 +370,11 @@ class _ReferenceSearch(_Search):
     """:class:`_Search` with the former dominance loop (two big-int operations per test)."""
 
     def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
-        if self._cannot_beat(t, v, visited):
-            return True
-        agent_nodes = self.agent_nodes
         live = found & self.search.live(t, v)
         dead = found.bit_count() - live.bit_count()
+        if self._cannot_beat(t, v, visited, self._reach(t, v, live, dead)):
+            return True
+        agent_nodes = self.agent_nodes
         mine, others = visited & agent_nodes, visited & ~agent_nodes
         entries = self.memo.setdefault((t, v), [])
         for theirs, their_others, their_live, their_dead in entries:
@@ -363,6 +385,76 @@ class _ReferenceSearch(_Search):
         if len(entries) < _MEMO_WIDTH:
             entries.append((mine, others, live, dead))
         return False
+
+
+class _ObjectReach:
+    """Where a continuation can go while it still finds the objects it needs.
+
+    ``nodes[o][t][v]``: the nodes that walks from (t, v) through the optimal trajectories'
+    nodes visit after t *and find object o after t*. A prefix that has found ``d + |L|`` objects
+    must find ``need = |O*| - d - |L|`` more among ``live(t, v) - L``. When that is all of them
+    (every object still findable is needed, as when |O*| is every object reachable), each is
+    found by the continuation, so the continuation stays inside every one of their node sets:
+    it can visit only agent nodes of their intersection. (When some may be missed, the plain
+    reach, which ignores the objects, is used.) Shared by every agent at a start."""
+
+    def __init__(self, value: int, nodes: dict[int, list[list[int]]], live: list[list[int]]):
+        self.value = value
+        self.nodes = nodes
+        self.live = live
+        self._met: dict[tuple[int, int, int], int] = {}
+
+    @classmethod
+    def of(cls, search: EpisodeSearch, suffix: Any, r: int) -> _ObjectReach:
+        layers = search.suffix_nodes(suffix)
+        n, steps, succ, masks = len(search.succ), search.steps, search.succ, search.masks
+        reachable = search.live(0, r)
+        every = _future_nodes(search, suffix)
+        nodes: dict[int, list[list[int]]] = {}
+        for k in range(reachable.bit_length()):
+            if not reachable >> k & 1:
+                continue
+            bit = 1 << k
+            # -1: no walk from (t, v) finds the object after t.
+            reach = [[-1] * n for _ in range(steps)]
+            for t in range(steps - 2, -1, -1):
+                after, nodes_after, here, row = reach[t + 1], layers[t + 1], masks[t + 1], reach[t]
+                all_after = every[t + 1]
+                for v in layers[t]:
+                    bits = -1
+                    for u in succ[v]:
+                        if u not in nodes_after:
+                            continue
+                        if here[u] & bit:
+                            through = 1 << u | all_after[u]
+                        elif after[u] >= 0:
+                            through = 1 << u | after[u]
+                        else:
+                            continue
+                        bits = through if bits < 0 else bits | through
+                    row[v] = bits
+            nodes[k] = reach
+        return cls(suffix.value, nodes, search._live)
+
+    def reach(self, t: int, v: int, live_found: int, dead: int, plain: list[list[int]]) -> int:
+        """The nodes a continuation of a prefix at (t, v) with ``(L, d)`` can visit."""
+        candidates = self.live[t][v] & ~live_found
+        need = self.value - dead - live_found.bit_count()
+        if need <= 0 or need < candidates.bit_count():
+            return plain[t][v]
+        key = (t, v, candidates)
+        known = self._met.get(key)
+        if known is None:
+            known = plain[t][v]
+            for k, reach in self.nodes.items():
+                if candidates >> k & 1:
+                    bits = reach[t][v]
+                    if bits < 0:
+                        known = 0
+                        break
+                    known &= bits
+            self._met[key] = known
+        return known
 
 
 def _future_nodes(search: EpisodeSearch, suffix: Any) -> list[list[int]]:
