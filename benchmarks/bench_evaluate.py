@@ -145,6 +145,25 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
         params["sample_policies"] = True
     if args.envs != 1:
         params["n_envs"] = args.envs
+    if args.one_plan:
+        # Every scan in one work plan: the workers take units of any scan, so no core waits
+        # at the end of each scan's training or scoring (the per-scan lines are not printed).
+        groups = [
+            {
+                scenario: domify.run(
+                    domify.DomifyConfig(
+                        scenario=scenario, steps=30, episodes=args.episodes, seed=0
+                    ),
+                    scans[name],
+                ).document
+                for scenario in SCENARIOS
+            }
+            for name in names
+        ]
+        results.append(
+            protocol.evaluate(groups, args.agents.split(","), names=names, **_options(args))
+        )
+        names = []
     for name in names:
         saved = args.out / f"scan-{name}.results.json" if args.out is not None else None
         if saved is not None and saved.is_file():
@@ -180,7 +199,13 @@ def navigation_table(scans: dict[str, dict], names: list[str], args: argparse.Na
                 handle.write(documents.dumps(result))
         results.append(result)
     merged = protocol.merge_results(results)
-    print(f"total {time.perf_counter() - began:.0f} s")
+    timing = merged["timing"]
+    print(
+        f"total {time.perf_counter() - began:.0f} s (CPU: optimum "
+        f"{timing['optimum_seconds']:.0f} s / {timing['optimum_solves']}, TA "
+        f"{timing['alignment_seconds']:.0f} s / {timing['alignment_solves']}, training "
+        f"{sum(t['seconds'] for t in merged['training'] if not t['reused']):.0f} s)"
+    )
     print()
     print(report.markdown_table(merged, compare_paper=True))
     training = merged["training"]
@@ -412,6 +437,9 @@ def main() -> None:
     )
     parser.add_argument("--workers", type=int, default=1, help="processes per scan's work plan")
     parser.add_argument("--envs", type=int, default=1, help="environments per learned policy")
+    parser.add_argument(
+        "--one-plan", action="store_true", help="every scan in one work plan (no per-scan lines)"
+    )
     parser.add_argument("--executor", default="local", help="local or ray")
     parser.add_argument("--skip-optimum", action="store_true")
     parser.add_argument(

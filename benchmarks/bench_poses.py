@@ -211,10 +211,16 @@ def child_direct(workspace: Path, matcher: str, size: int, threads: int) -> dict
 
 
 def child_mapper(
-    workspace: Path, matcher: str, size: int, threads: int, mapper: str, shared: Path
+    workspace: Path,
+    matcher: str,
+    size: int,
+    threads: int,
+    mapper: str,
+    shared: Path,
+    camera_mode: str = "per-folder",
 ) -> dict[str, Any]:
-    """poses.run with ``mapper`` in the work folder the other mappers use (features and matches
-    of the first run reused), and its errors against the known poses."""
+    """poses.run with ``mapper`` in the work folder the other mappers of ``camera_mode`` use
+    (features and matches of the first run reused), and its errors against the known poses."""
     from real2sim import poses
 
     capture = json.loads((workspace / "capture.json").read_text())
@@ -222,11 +228,13 @@ def child_mapper(
     config = poses.PosesConfig(
         matcher=matcher,  # type: ignore[arg-type]
         mapper=mapper,  # type: ignore[arg-type]
+        camera_mode=camera_mode,  # type: ignore[arg-type]
         max_image_size=size,
         threads=threads,
     )
+    work = workspace / ("poses-mappers" if camera_mode == "per-folder" else f"poses-{camera_mode}")
     started = time.perf_counter()
-    result = poses.run(config, capture, graph, workspace / "images", workspace / "poses-mappers")
+    result = poses.run(config, capture, graph, workspace / "images", work)
     return {
         "seconds": time.perf_counter() - started,
         "registered": result.poses["totals"]["registered"],
@@ -443,37 +451,43 @@ def mappers(args: argparse.Namespace, root: Path) -> None:
         f"  {'set':<17} {'mapper':<12} {'mapping wall / cpu s':>20} {'run wall s':>10} "
         f"{'registered':>10} {'in any model':>12} {'centre RMSE':>11} {'worst node':>10}"
     )
+    chosen = args.mappers.split(",")
     for label, photos, matcher, size in sets:
         workspace = root / f"{photos.name}-workspace"
         ingest_capture(photos, workspace, size)
-        shared_seconds = 0.0
-        mapping: dict[str, float] = {}
-        for mapper in ("incremental", "global", "hierarchical"):
-            figures = run_child(
-                Path(__file__), "mapper", workspace, matcher, size, args.threads,
-                "--mapper", mapper,
-            )  # fmt: skip
-            t = figures["timings"]
-            if "features" in t:
-                shared_seconds = t["features"] + t["matching"]
+        # per-folder: a camera per node (the default); single: one camera for all the photos
+        # (each mode extracts its own features: the cameras are made with them).
+        for camera_mode in args.camera_modes.split(","):
+            shared_seconds = 0.0
+            mapping: dict[str, float] = {}
+            for mapper in chosen:
+                figures = run_child(
+                    Path(__file__), "mapper", workspace, matcher, size, args.threads,
+                    "--mapper", mapper, "--camera-mode", camera_mode,
+                )  # fmt: skip
+                t = figures["timings"]
+                name = f"{mapper}, {camera_mode}"
+                if "features" in t:
+                    shared_seconds = t["features"] + t["matching"]
+                    print(
+                        f"  {label:<17} {camera_mode}: features + matching (shared): "
+                        f"{shared_seconds:.1f} s wall, "
+                        f"{t['features_cpu'] + t['matching_cpu']:.1f} s cpu"
+                    )
+                mapping[mapper] = t["mapping_cpu"]
+                run_seconds = shared_seconds + t["mapping"] + t["graph"]
                 print(
-                    f"  {label:<17} features + matching (shared): {shared_seconds:.1f} s wall, "
-                    f"{t['features_cpu'] + t['matching_cpu']:.1f} s cpu"
+                    f"  {label:<17} {name:<24} {t['mapping']:9.1f} / {t['mapping_cpu']:6.1f} "
+                    f"{run_seconds:10.1f} {figures['registered']:>5}/{figures['total']:<4} "
+                    f"{figures['in_any_model']:>7}/{figures['total']:<4} "
+                    f"{100 * figures['centre_rmse']:10.2f}% {100 * figures['node_error']:9.2f}%"
                 )
-            mapping[mapper] = t["mapping_cpu"]
-            run_seconds = shared_seconds + t["mapping"] + t["graph"]
-            print(
-                f"  {label:<17} {mapper:<12} {t['mapping']:9.1f} / {t['mapping_cpu']:6.1f} "
-                f"{run_seconds:10.1f} {figures['registered']:>5}/{figures['total']:<4} "
-                f"{figures['in_any_model']:>7}/{figures['total']:<4} "
-                f"{100 * figures['centre_rmse']:10.2f}% {100 * figures['node_error']:9.2f}%"
+            ratios = ", ".join(
+                f"incremental / {mapper}: x{mapping['incremental'] / mapping[mapper]:.2f}"
+                for mapper in chosen
+                if mapper != "incremental" and "incremental" in mapping
             )
-        print(
-            f"  {label:<17} mapping cpu, incremental / global: "
-            f"x{mapping['incremental'] / mapping['global']:.2f}, incremental / hierarchical: "
-            f"x{mapping['incremental'] / mapping['hierarchical']:.2f} (above 1: faster than "
-            "incremental)"
-        )
+            print(f"  {label:<17} {camera_mode}: mapping cpu, {ratios} (above 1: faster)")
     print(f"  after part 3: {_load()}")
 
 
@@ -501,13 +515,24 @@ def main() -> None:
     parser.add_argument("--skip-mappers", action="store_true", help="no part 3")
     parser.add_argument("--child", choices=("direct", "real2sim", "mapper"), help=argparse.SUPPRESS)
     parser.add_argument("--mapper", default="incremental", help=argparse.SUPPRESS)
+    parser.add_argument("--camera-mode", default="per-folder", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--mappers", default="incremental,global,hierarchical", help="part 3's mappers"
+    )
+    parser.add_argument("--camera-modes", default="per-folder,single", help="part 3's camera modes")
     parser.add_argument("--workspace", type=Path, help=argparse.SUPPRESS)
     parser.add_argument("--matcher", default="exhaustive", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
     if args.child == "mapper":
         figures = child_mapper(
-            args.workspace, args.matcher, args.size, args.threads, args.mapper, args.shared
+            args.workspace,
+            args.matcher,
+            args.size,
+            args.threads,
+            args.mapper,
+            args.shared,
+            args.camera_mode,
         )
         print(json.dumps(figures))
         return

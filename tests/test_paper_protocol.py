@@ -247,7 +247,8 @@ def test_every_optimal_trajectory_stays_where_its_needed_objects_let_it(
     seed: int, nodes: int, steps: int, objects: int
 ) -> None:
     """The set search's object-aware reach never excludes a node an optimal trajectory
-    visits later: it prunes nothing the exact search needs."""
+    visits later, and it never visits fewer new nodes outside the agent's than the needed
+    objects are said to force: the bound prunes nothing the exact search needs."""
     rng = random.Random(seed)
     dom = _random_dom(rng, nodes, steps, objects)
     episode = dom.episode(0)
@@ -259,11 +260,16 @@ def test_every_optimal_trajectory_stays_where_its_needed_objects_let_it(
         suffix = search.suffix_sets(r, best.value)
         plain = set_alignment_module._future_nodes(search, suffix)
         reach = set_alignment_module._ObjectReach.of(search, suffix, r)
+        agent_nodes = 0
+        for node in rng.choice(list(optimum.enumerate_trajectories(episode, start))):
+            agent_nodes |= 1 << dom.node_index(node)
         for tau in optimal:
             path = [dom.node_index(node) for node in tau]
             found = 0
+            visited = 0
             for t, v in enumerate(path):
                 found |= episode.masks[t][v]
+                visited |= 1 << v
                 live = found & search.live(t, v)
                 dead = found.bit_count() - live.bit_count()
                 later = 0
@@ -271,6 +277,9 @@ def test_every_optimal_trajectory_stays_where_its_needed_objects_let_it(
                     later |= 1 << u
                 allowed = reach.reach(t, v, live, dead, plain)
                 assert later & ~allowed == 0, (tau, t)
+                free = visited | agent_nodes
+                forced = reach.new_others(t, v, live, dead, free)
+                assert (later & ~free).bit_count() >= forced, (tau, t)
 
 
 def test_a_set_alignment_out_of_budget_is_a_lower_bound_and_says_so() -> None:

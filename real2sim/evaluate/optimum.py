@@ -57,11 +57,15 @@ BEAM_WIDTH = 4
 
 ALIGNMENT_BEAM_WIDTH = 4
 """States per node the beam search that bounds TA from below keeps. Measured over the ten scans
-(session 7): 4 is the fastest of 1 to 32 (1.3x faster than the former 16); its bound is as
-often the exact TA, and the exact program proves or corrects it either way."""
+(session 7, with the object-aware bound): 4 is the fastest of 1 to 32 (1.3x faster than the
+former 16). Its answer is the exact TA less often than 16's, but the exact program that proves
+or corrects it costs less than the wider beam saves."""
 
 _VECTOR_LIMIT = 64
 """Bitsets of at most this many objects fit numpy's uint64 for the vectorised test."""
+
+_ALIVE_IN_PYTHON = 24
+"""Suffix tests of fewer (states x suffix sets) than this run in Python, larger ones in numpy."""
 
 
 @dataclass(frozen=True)
@@ -251,6 +255,8 @@ class EpisodeSearch:
         ``object_future``, the most they can gain while finding the objects they still need).
         """
         succ, masks, live, new = self.succ, self.masks, self._live, self._new
+        objects_value = object_future.value if object_future is not None else 0  # 0: no bound
+        objects_top = object_future.top if object_future is not None else 0
         start_bits = masks[0][r]
         start_live = start_bits & live[0][r]
         start_agree = 1 if agent is not None and agent[0] == r else 0
@@ -293,14 +299,19 @@ class EpisodeSearch:
                 keep, cap = live_next[u], new_next[u]
                 need = agreement_floor - agreement_future[t + 1][u] if agreement_future else 0
                 items = []
+                # _ObjectFuture.prunes, inlined: it runs for most states of the exact program.
+                levels = object_future.levels(t + 1, u) if object_future and objects_value else None
                 for (live_found, dead), (agree, parent) in bucket.items():
                     if agree < need:
                         continue
-                    if object_future is not None and object_future.prunes(
-                        t + 1, u, live_found, dead, agreement_floor - agree
-                    ):
-                        continue
                     count = live_found.bit_count()
+                    if levels is not None and dead + count < objects_value:
+                        wanted = agreement_floor - agree
+                        if wanted > objects_top or (
+                            (keep & ~live_found & levels[max(wanted, 0)]).bit_count()
+                            < objects_value - dead - count
+                        ):
+                            continue
                     bound = dead + count + min((keep & ~live_found).bit_count(), cap)
                     if bound >= threshold:
                         items.append((dead + count, agree, dead, live_found, parent))
@@ -429,6 +440,13 @@ class EpisodeSearch:
         entry = suffix.layers[t].get(v)
         if entry is None:
             return [False] * len(states)
+        if isinstance(entry, tuple) and len(states) * len(entry[1]) < _ALIVE_IN_PYTHON:
+            # A few pairs: Python's loop beats numpy's set-up (most calls, in the TA program).
+            pairs = list(zip(entry[0].tolist(), entry[1].tolist(), strict=True))
+            return [
+                any(dead + d + (live_found | bits).bit_count() >= value for bits, d in pairs)
+                for live_found, dead in states
+            ]
         if isinstance(entry, tuple):
             import numpy as np
 

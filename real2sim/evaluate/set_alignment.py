@@ -28,8 +28,13 @@ take turns on one incumbent (:data:`TURNS`): the search to 10,000 expansions (mo
 there, in milliseconds), the program for 1 s, the search to 60,000, the program for 3 s, the
 search to :data:`BUDGET`, then the program for the rest of its time (none by default). Only
 if both run out is the best found returned with ``exact`` False (a lower bound), and the run
-says how many such episodes there were. ``proof_seconds=0`` gives the search alone (the former
-method).
+says how many such episodes there were. ``proof_seconds=0`` gives the search alone.
+
+After its first turn the search's bound also knows the objects (:class:`_ObjectReach`): when a
+prefix still needs every object it can still find, its continuation stays where walks finding
+each of them go (fewer agent nodes within reach), and each needed object that can only be
+found outside the agent's and the visited nodes costs a new other node (and a step). With
+``object_reach=False`` and ``proof_seconds=0`` the search is the former method.
 """
 
 from __future__ import annotations
@@ -328,20 +333,21 @@ class _Search:
                 ("object reach", r, suffix.value), lambda: _ObjectReach.of(search, suffix, r)
             )
 
-    def _reach(self, t: int, v: int, live: int, dead: int) -> int:
-        if self.objects is None:
-            return self.reach[t][v]
-        return self.objects.reach(t, v, live, dead, self.reach)
-
-    def _cannot_beat(self, t: int, v: int, visited: int, reach: int) -> bool:
+    def _cannot_beat(self, t: int, v: int, visited: int, live: int, dead: int) -> bool:
         """No continuation of a prefix at (t, v) that visited ``visited`` beats the incumbent:
-        at best it visits a new agent node of ``reach`` at each remaining step."""
+        at best it visits a new agent node it can reach at each remaining step, but for the
+        new other nodes the objects it needs make it visit (after the first turn)."""
         agent_nodes = self.agent_nodes
         shared = (visited & agent_nodes).bit_count()
         size = visited.bit_count()
+        left = self.search.steps - 1 - t
+        if self.objects is None:
+            reach, others = self.reach[t][v], 0
+        else:
+            reach, others = self.objects.bound(t, v, live, dead, self.reach, visited | agent_nodes)
         reachable = (reach & agent_nodes & ~visited).bit_count()
-        more = min(reachable, self.search.steps - 1 - t)
-        return self.best.beats(shared + more, size + more)
+        more = max(0, min(reachable, left - others))
+        return self.best.beats(shared + more, size + more + others)
 
     def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
         """Cannot beat the incumbent (bound), or another prefix dominates this one: at the same
@@ -349,7 +355,7 @@ class _Search:
         found objects at least as good (``d' >= d + |L - L'|``, as in the optimum's search)."""
         live = found & self.search.live(t, v)
         dead = found.bit_count() - live.bit_count()
-        if self._cannot_beat(t, v, visited, self._reach(t, v, live, dead)):
+        if self._cannot_beat(t, v, visited, live, dead):
             return True
         agent_nodes = self.agent_nodes
         mine, not_others = visited & agent_nodes, ~visited | agent_nodes
@@ -372,7 +378,7 @@ class _ReferenceSearch(_Search):
     def _prune(self, t: int, v: int, found: int, visited: int) -> bool:
         live = found & self.search.live(t, v)
         dead = found.bit_count() - live.bit_count()
-        if self._cannot_beat(t, v, visited, self._reach(t, v, live, dead)):
+        if self._cannot_beat(t, v, visited, live, dead):
             return True
         agent_nodes = self.agent_nodes
         mine, others = visited & agent_nodes, visited & ~agent_nodes
@@ -398,11 +404,20 @@ class _ObjectReach:
     it can visit only agent nodes of their intersection. (When some may be missed, the plain
     reach, which ignores the objects, is used.) Shared by every agent at a start."""
 
-    def __init__(self, value: int, nodes: dict[int, list[list[int]]], live: list[list[int]]):
+    def __init__(
+        self,
+        value: int,
+        nodes: dict[int, list[list[int]]],
+        finders: dict[int, list[list[int]]],
+        live: list[list[int]],
+    ):
         self.value = value
         self.nodes = nodes
+        self.finders = finders
+        """``finders[o][t][v]``: nodes at which a walk from (t, v) can find o after t."""
         self.live = live
         self._met: dict[tuple[int, int, int], int] = {}
+        self._finders_met: dict[tuple[int, int, int], list[int]] = {}
 
     @classmethod
     def of(cls, search: EpisodeSearch, suffix: Any, r: int) -> _ObjectReach:
@@ -411,50 +426,77 @@ class _ObjectReach:
         reachable = search.live(0, r)
         every = _future_nodes(search, suffix)
         nodes: dict[int, list[list[int]]] = {}
+        finders: dict[int, list[list[int]]] = {}
         for k in range(reachable.bit_length()):
             if not reachable >> k & 1:
                 continue
             bit = 1 << k
             # -1: no walk from (t, v) finds the object after t.
             reach = [[-1] * n for _ in range(steps)]
+            found_at = [[0] * n for _ in range(steps)]
             for t in range(steps - 2, -1, -1):
                 after, nodes_after, here, row = reach[t + 1], layers[t + 1], masks[t + 1], reach[t]
-                all_after = every[t + 1]
+                all_after, finders_after, finders_row = every[t + 1], found_at[t + 1], found_at[t]
                 for v in layers[t]:
                     bits = -1
+                    where = 0
                     for u in succ[v]:
                         if u not in nodes_after:
                             continue
                         if here[u] & bit:
                             through = 1 << u | all_after[u]
+                            where |= 1 << u | finders_after[u]
                         elif after[u] >= 0:
                             through = 1 << u | after[u]
+                            where |= finders_after[u]
                         else:
                             continue
                         bits = through if bits < 0 else bits | through
                     row[v] = bits
+                    finders_row[v] = where
             nodes[k] = reach
-        return cls(suffix.value, nodes, search._live)
+            finders[k] = found_at
+        return cls(suffix.value, nodes, finders, search._live)
 
     def reach(self, t: int, v: int, live_found: int, dead: int, plain: list[list[int]]) -> int:
         """The nodes a continuation of a prefix at (t, v) with ``(L, d)`` can visit."""
+        return self.bound(t, v, live_found, dead, plain, 0)[0]
+
+    def new_others(self, t: int, v: int, live_found: int, dead: int, free: int) -> int:
+        """How many nodes outside ``free`` (the agent's nodes and those already visited) a
+        continuation of a prefix at (t, v) with ``(L, d)`` must still visit, at least: when
+        every candidate object is needed, each one whose finding nodes all lie outside
+        ``free`` costs a new such node, and objects with disjoint finding nodes cost
+        different ones (a greedy disjoint family of them is counted)."""
+        return self.bound(t, v, live_found, dead, None, free)[1]
+
+    def bound(
+        self, t: int, v: int, live_found: int, dead: int, plain: Any, free: int
+    ) -> tuple[int, int]:
+        """(:meth:`reach`, :meth:`new_others`) in one pass (the set search's bound asks both)."""
         candidates = self.live[t][v] & ~live_found
         need = self.value - dead - live_found.bit_count()
         if need <= 0 or need < candidates.bit_count():
-            return plain[t][v]
+            return (plain[t][v] if plain is not None else 0), 0
         key = (t, v, candidates)
-        known = self._met.get(key)
+        known = self._met.get(key)  # the intersection of the candidates' reaches
         if known is None:
-            known = plain[t][v]
+            known = -1  # every node
+            sets = []
             for k, reach in self.nodes.items():
                 if candidates >> k & 1:
                     bits = reach[t][v]
-                    if bits < 0:
-                        known = 0
-                        break
-                    known &= bits
+                    known = 0 if bits < 0 else known & bits
+                    sets.append(self.finders[k][t][v])
             self._met[key] = known
-        return known
+            self._finders_met[key] = sets
+        count = 0
+        taken = 0
+        for where in self._finders_met[key]:
+            if not where & free and not where & taken:
+                count += 1
+                taken |= where
+        return (known & plain[t][v] if plain is not None else known), count
 
 
 def _future_nodes(search: EpisodeSearch, suffix: Any) -> list[list[int]]:
