@@ -24,7 +24,7 @@ from real2sim.workspace import OBJECTS_DIRNAME, Revision, Workspace, default_roo
 if TYPE_CHECKING:
     from real2sim.composite import CompositeConfig
     from real2sim.poses import PosesConfig
-    from real2sim.poses.stage import Mapper
+    from real2sim.poses.stage import CameraMode, Mapper
     from real2sim.tag import TagConfig
 
 ProgressFor = Callable[[str], Progress]
@@ -57,6 +57,8 @@ class BuildConfig:
     """Fail instead of going on without poses."""
     mapper: Mapper = "incremental"
     """The pose stage's mapper (see PosesConfig.mapper)."""
+    camera_mode: CameraMode = "auto"
+    """Which photos share one camera in pose recovery (see PosesConfig.camera_mode)."""
     require_tags: bool = False
     """Fail instead of going on without object tags."""
     model: str | None = None
@@ -78,7 +80,7 @@ class BuildConfig:
     force: bool = False
     """Redo every stage even when its inputs did not change."""
     poses_config: PosesConfig | None = None
-    """The pose stage's full config (default: PosesConfig(mapper=mapper))."""
+    """The pose stage's full config (default: PosesConfig(mapper=mapper, camera_mode=...))."""
     tag_config: TagConfig | None = None
     """The tag stage's full config (default: TagConfig(model=model, device=device))."""
     domify_config: DomifyConfig | None = None
@@ -392,7 +394,8 @@ def _build_stages(
             step = recover_poses(
                 workspace,
                 revision,
-                config.poses_config or poses.PosesConfig(mapper=config.mapper),
+                config.poses_config
+                or poses.PosesConfig(mapper=config.mapper, camera_mode=config.camera_mode),
                 required=config.require_poses,
                 progress=bar("poses"),
                 force=config.force,

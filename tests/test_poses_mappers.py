@@ -28,7 +28,7 @@ from real2sim import documents, poses
 from real2sim import workspace as workspaces
 from real2sim.errors import InputError, PoseError
 from real2sim.poses import PosesConfig
-from real2sim.poses.colmap import read_model
+from real2sim.poses.colmap import STATE_NAME, read_model
 
 SIZE = 320
 MAPPERS = ("incremental", "global", "hierarchical")
@@ -61,18 +61,32 @@ def workspace(fox_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("mappers")
 
 
+RUNS = (
+    ("incremental", "auto"),
+    ("global", "per-folder"),
+    ("hierarchical", "auto"),
+    ("global", "auto"),
+)
+"""The runs, in this order in one work folder: the second and third reuse the first's features
+(a camera per node folder); the last groups the photos by camera, so it extracts again."""
+
+
+def run_name(mapper: str, camera_mode: str) -> str:
+    return mapper if camera_mode == "auto" else f"{mapper} {camera_mode}"
+
+
 @pytest.fixture(scope="module")
 def mapper_runs(fox_dir: Path, workspace: Path) -> dict[str, MapperRun]:
     capture, graph_document = ingest_folder(
         fox_photos(fox_dir, workspace / "photos"), workspace, SIZE
     )
     runs = {}
-    for mapper in MAPPERS:
+    for mapper, camera_mode in RUNS:
         config = PosesConfig(
             mapper=mapper,  # type: ignore[arg-type]
+            camera_mode=camera_mode,  # type: ignore[arg-type]
             max_image_size=SIZE,
-            # One thread makes the global model repeatable: without focal priors it is not
-            # always right (see docs/poses.md), and this one is the right one.
+            # One thread makes the global model repeatable.
             threads=1 if mapper == "global" else 2,
         )
         phases: list[str] = []
@@ -86,7 +100,7 @@ def mapper_runs(fox_dir: Path, workspace: Path) -> dict[str, MapperRun]:
                 phase=phases.append,
             )
         state = json.loads((workspace / "poses" / poses.STATE_NAME).read_text())
-        runs[mapper] = MapperRun(
+        runs[run_name(mapper, camera_mode)] = MapperRun(
             result, config, capture, graph_document, phases, terminal[0], state
         )
     return runs
@@ -137,9 +151,25 @@ def test_each_mapper_registers_the_fox_photos_near_their_known_poses(
     assert all(len(graph.nodes[node]["position"]) == 3 for node in graph)
     assert nx.is_connected(graph)
     assert run.terminal == ""
-    # The fox photos carry no EXIF focal length, on which global mapping depends: it says so.
-    unsure = [w for w in result.warnings if "fewer than half of the cameras" in w]
-    assert len(unsure) == (mapper == "global"), result.warnings
+    # The fox photos carry no EXIF focal length: with the camera mode auto the global mapper
+    # shares one camera among them, which leaves it nothing to warn about.
+    assert not [w for w in result.warnings if "focal-length prior" in w], result.warnings
+    cameras = result.poses["cameras"]
+    assert len(cameras) == (1 if mapper == "global" else 5), cameras
+    used = "per-camera-model" if mapper == "global" else "per-folder"
+    assert document["params"]["camera_mode"] == used
+
+
+@pytest.mark.slow
+def test_global_mapping_with_a_camera_per_node_warns_of_its_focal_lengths(
+    mapper_runs: dict[str, MapperRun],
+) -> None:
+    result = mapper_runs["global per-folder"].result
+    (unsure,) = [w for w in result.warnings if "focal-length prior" in w]
+    assert "5 camera(s) have no focal-length prior" in unsure and "at most 5 photos" in unsure
+    assert "--camera-mode auto or single" in unsure
+    # It used the five cameras it was asked for.
+    assert len(result.poses["cameras"]) == 5
 
 
 @pytest.mark.slow
@@ -152,10 +182,16 @@ def test_every_mapper_gives_a_poses_document_of_the_same_shape(
     for document in made.values():
         documents.validate_document(document)
     shapes = {mapper: shape(document) for mapper, document in made.items()}
-    assert shapes["global"] == shapes["incremental"]
+    # Camera mode auto gives global one camera for the phone, the others one per node.
+    assert shapes["global per-folder"] == shapes["incremental"]
     assert shapes["hierarchical"] == shapes["incremental"]
+    one_camera = {key: value for key, value in shapes["global"].items() if key != "cameras"}
+    assert one_camera == {
+        key: value for key, value in shapes["incremental"].items() if key != "cameras"
+    }
+    assert shapes["global"]["cameras"] == {"1": shapes["incremental"]["cameras"]["1"]}
     graphs = {mapper: shape(run.result.graph_data) for mapper, run in mapper_runs.items()}
-    assert graphs["global"] == graphs["incremental"] == graphs["hierarchical"]
+    assert len(set(map(str, graphs.values()))) == 1
 
 
 @pytest.mark.slow
@@ -167,8 +203,8 @@ def test_another_mapper_only_maps_again(mapper_runs: dict[str, MapperRun], works
         "mapping (incremental)",
         "building the graph",
     ]
-    for mapper in ("global", "hierarchical"):
-        run = mapper_runs[mapper]
+    for name, mapper in (("global per-folder", "global"), ("hierarchical", "hierarchical")):
+        run = mapper_runs[name]
         assert run.phases == [
             "reusing the features and matches of the last run",
             f"mapping ({mapper})",
@@ -178,8 +214,10 @@ def test_another_mapper_only_maps_again(mapper_runs: dict[str, MapperRun], works
         assert run.result.timings["mapping"] > 0 and not run.result.reused
         # The feature counts come from the same database.
         assert run.state["features"] == first.state["features"]
+    # Global with the camera mode auto shares one camera: that is another database.
+    assert mapper_runs["global"].phases[:2] == ["extracting features", "matching (exhaustive)"]
     keys = {run.state["key"] for run in mapper_runs.values()}
-    assert len(keys) == 3
+    assert len(keys) == 4
     # Global mapping calibrates a copy of the database, which is gone afterwards.
     assert not (workspace / "poses" / "database-calibrated.db").exists()
 
@@ -191,10 +229,12 @@ def test_a_damaged_reused_database_fails_naming_the_mapper(
     copy = tmp_path / "ws"
     shutil.copytree(workspace, copy, symlinks=True)
     (copy / "poses" / poses.DATABASE_NAME).write_bytes(b"not a database")
-    run = mapper_runs["incremental"]
+    # The last run was global's: without its recorded state it maps again on its database.
+    (copy / "poses" / STATE_NAME).unlink()
+    run = mapper_runs["global"]
     with pytest.raises(PoseError) as caught:
         poses.run(
-            replace(run.config, mapper="global"),
+            run.config,
             run.capture,
             run.graph_document,
             copy / "images",

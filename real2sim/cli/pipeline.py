@@ -102,6 +102,9 @@ def build(
     mapper: Annotated[
         str, described(PosesConfig, "mapper", "--mapper", extra=_choices(Mapper))
     ] = default_of(BuildConfig, "mapper"),
+    camera_mode: Annotated[
+        str, described(PosesConfig, "camera_mode", "--camera-mode", extra=_choices(CameraMode))
+    ] = default_of(BuildConfig, "camera_mode"),
     require_tags: Annotated[
         bool, described(BuildConfig, "require_tags", "--require-tags")
     ] = default_of(BuildConfig, "require_tags"),
@@ -132,6 +135,7 @@ def build(
 
     check_photo_folder(photos)
     check_choice("--mapper", mapper, get_args(Mapper))
+    check_choice("--camera-mode", camera_mode, get_args(CameraMode))
     config = stage.BuildConfig(
         photos=photos,
         workspace=workspace,
@@ -140,6 +144,7 @@ def build(
         poses=poses,
         require_poses=require_poses,
         mapper=mapper,  # type: ignore[arg-type]
+        camera_mode=camera_mode,  # type: ignore[arg-type]
         require_tags=require_tags,
         model=model,
         device=device,

@@ -52,6 +52,16 @@ def _safe_name(path: str, limit: int = 60) -> str:
     return stem.strip("-.")[:limit] or "photo"
 
 
+def resolved_camera_mode(mode: str, mapper: str) -> str:
+    """The camera mode ``auto`` stands for with ``mapper`` (see PosesConfig.camera_mode)."""
+    if mode != "auto":
+        return mode
+    # Global SfM calibrates each camera's focal length from the matches of its photos alone:
+    # with a camera per node (a few photos each) it placed fox's cameras a third of the scene
+    # off; with one camera for the phone it was right (docs/poses.md).
+    return "per-camera-model" if mapper == "global" else "per-folder"
+
+
 def _group_label(record: Mapping[str, Any], mode: str) -> str:
     size = f"{record['working_width']}x{record['working_height']}"
     if mode == "single":

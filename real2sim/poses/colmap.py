@@ -7,6 +7,7 @@ import math
 import os
 import shutil
 import uuid
+from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -327,8 +328,15 @@ def _map_global(
     try:
         with pycolmap.Database.open(str(calibrated)) as db:
             cameras = db.read_all_cameras()
-        if 2 * sum(1 for camera in cameras if camera.has_prior_focal_length) < len(cameras):
-            warnings.append(_GLOBAL_WITHOUT_PRIORS)
+            photos_of = Counter(int(image.camera_id) for image in db.read_all_images())
+        unconstrained = [
+            photos_of[int(camera.camera_id)]
+            for camera in cameras
+            if not camera.has_prior_focal_length
+            and photos_of[int(camera.camera_id)] < GLOBAL_CALIBRATION_PHOTOS
+        ]
+        if unconstrained:
+            warnings.append(_global_without_priors(len(unconstrained), max(unconstrained)))
         calibration = pycolmap.ViewGraphCalibrationOptions()
         calibration.random_seed = config.seed
         if not pycolmap.calibrate_view_graph(calibrated, calibration):
@@ -344,12 +352,21 @@ def _map_global(
         calibrated.unlink(missing_ok=True)
 
 
-_GLOBAL_WITHOUT_PRIORS = (
-    "global mapper: fewer than half of the cameras have a focal-length prior (EXIF "
-    "FocalLengthIn35mmFilm), which global mapping depends on: on photos without one it has "
-    "registered every photo yet placed the cameras a third of the scene off. Check the model "
-    "(real2sim show --points), or use --mapper incremental, which does not need one."
-)
+GLOBAL_CALIBRATION_PHOTOS = 10
+"""A camera without a focal-length prior shared by fewer photos than this leaves the global
+mapper's focal calibration to too few pairs (fox: 37% of the extent off with a camera per node
+of about 5 photos; 0.14% with one camera for all 50)."""
+
+
+def _global_without_priors(cameras: int, most: int) -> str:
+    return (
+        f"global mapper: {cameras} camera(s) have no focal-length prior (EXIF "
+        f"FocalLengthIn35mmFilm) and at most {most} photos each, too few for global mapping to "
+        "calibrate their focal lengths: with a camera per node it has registered every photo yet "
+        "placed the cameras a third of the scene off. Check the model (real2sim show --points); "
+        "if one camera took the photos, use --camera-mode auto or single; or use --mapper "
+        "incremental, which does not need one."
+    )
 
 
 @contextlib.contextmanager

@@ -12,7 +12,13 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 from real2sim import documents
 from real2sim.errors import InputError, PoseError, StageNotRun
 from real2sim.pipeline import Inputs, Output
-from real2sim.poses.cameras import _camera_groups, _CameraGroup, _Photo, _photos
+from real2sim.poses.cameras import (
+    _camera_groups,
+    _CameraGroup,
+    _Photo,
+    _photos,
+    resolved_camera_mode,
+)
 from real2sim.poses.colmap import (
     LOG_NAME,
     Phase,
@@ -44,7 +50,7 @@ if TYPE_CHECKING:
 
 Matcher = Literal["exhaustive", "sequential"]
 MATCHERS: tuple[str, ...] = get_args(Matcher)
-CameraMode = Literal["per-folder", "per-camera-model", "single"]
+CameraMode = Literal["auto", "per-folder", "per-camera-model", "single"]
 CAMERA_MODES: tuple[str, ...] = get_args(CameraMode)
 Mapper = Literal["incremental", "global", "hierarchical"]
 MAPPERS: tuple[str, ...] = get_args(Mapper)
@@ -61,7 +67,8 @@ class PosesConfig:
     """How the poses are solved from the matches: incremental (one photo at a time from a
     starting pair: the most robust), global (GLOMAP: all rotations, then all positions at once),
     or hierarchical (incremental on clusters of up to 500 photos, then merged: for thousands of
-    photos). Changing it reuses the features and matches of the last run."""
+    photos). Changing it reuses the features and matches of the last run when the cameras stay
+    the same (under camera mode auto, global has its own cameras)."""
     max_image_size: int = 1600
     """Long side, in pixels, at which SIFT features are extracted (larger working copies are
     downscaled for extraction only; camera intrinsics stay in working-copy pixels)."""
@@ -75,9 +82,11 @@ class PosesConfig:
     sequential_overlap: int = 10
     """With the sequential matcher: each photo is matched with this many following photos (and
     with those 2, 4, 8, ... further on, COLMAP's quadratic overlap)."""
-    camera_mode: CameraMode = "per-folder"
+    camera_mode: CameraMode = "auto"
     """Which photos share one set of intrinsics: those of one folder (one node), those of one
-    EXIF camera model and focal length, or all photos of the same size."""
+    EXIF camera model and focal length, or all photos of the same size. auto: per-folder for the
+    incremental and hierarchical mappers, per-camera-model for global (which estimates each
+    camera's focal length from its photos' matches: a camera per node leaves too few)."""
     seed: int = 0
     """Seed of COLMAP's random sampling (RANSAC, the mapper)."""
 
@@ -164,7 +173,7 @@ def run(
     _check_config(config)
     graph = documents.graph_from_data(graph_document["graph"])
     order = "time" if config.matcher == "sequential" else "capture"
-    photos = _photos(capture, graph, config.camera_mode, order)
+    photos = _photos(capture, graph, resolved_camera_mode(config.camera_mode, config.mapper), order)
     if len(photos) < 2:
         raise PoseError(
             f"pose recovery needs at least 2 photos of the graph's nodes, found {len(photos)}. "
@@ -304,8 +313,11 @@ def _graph_attributes(frame: _Frame, unit: str, recovery: dict[str, Any]) -> dic
 
 
 def config_params(config: PosesConfig) -> dict[str, Any]:
-    """The ``params`` of documents made with ``config``."""
-    return dataclasses.asdict(config)
+    """The ``params`` of documents made with ``config``: the camera mode as the mode auto
+    stood for (what was used; a default run keeps the keys and documents it had before auto)."""
+    params = dataclasses.asdict(config)
+    params["camera_mode"] = resolved_camera_mode(config.camera_mode, config.mapper)
+    return params
 
 
 def poses_document(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from real2sim import documents
 from real2sim.errors import Real2SimError
-from real2sim.poses.cameras import CAMERA_MODEL, _CameraGroup, _Photo
+from real2sim.poses.cameras import CAMERA_MODEL, _CameraGroup, _Photo, resolved_camera_mode
 from real2sim.poses.colmap import STATE_NAME, _ColmapJob, _reconstruct, model_folder
 
 if TYPE_CHECKING:
@@ -34,7 +34,8 @@ def _database_key(
             "sequential_overlap": config.sequential_overlap
             if config.matcher == "sequential"
             else 0,
-            "camera_mode": config.camera_mode,
+            # The mode auto stands for: auto keeps the keys of the mode it resolves to.
+            "camera_mode": resolved_camera_mode(config.camera_mode, config.mapper),
             "seed": config.seed,
             "camera_model": CAMERA_MODEL,
             "photos": [
