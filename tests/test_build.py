@@ -731,3 +731,24 @@ def test_originals_are_read_only_for_build(tmp_path: Path, monkeypatch: pytest.M
     build_json("lab_photos", "--scenario", "random")
     assert originals(photos) == before
     assert os.listdir(photos / WORKSPACE)
+
+
+def test_a_first_run_of_ultralytics_leaves_the_json_summary_alone(
+    tmp_path: Path, yolo_model: Path
+) -> None:
+    """On a fresh machine, importing ultralytics writes its settings file and says so on the
+    stdout of the moment: that went before --json's summary and broke it."""
+    copy_lab(tmp_path / "lab_photos")
+    fresh = tmp_path / "fresh-config"
+    completed = subprocess.run(
+        [sys.executable, "-m", "real2sim", "build", "lab_photos", "--model", yolo_model, "--json"],
+        cwd=tmp_path,
+        env=subprocess_environment() | {"YOLO_CONFIG_DIR": str(fresh)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert completed.returncode == 0, completed.stderr
+    assert list(fresh.rglob("settings.json")), "ultralytics did not make its settings here"
+    summary = json.loads(completed.stdout)
+    assert stage(summary, "tag")["status"] != "skipped", summary

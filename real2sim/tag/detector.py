@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 from real2sim.errors import InputError, ModelUnavailable
 from real2sim.tag.config import TagConfig, _requested_classes
 from real2sim.tag.images import _Image
-from real2sim.tag.model import _FIX, class_ids, model_format
+from real2sim.tag.model import _FIX, class_ids, import_ultralytics, model_format
 
 if TYPE_CHECKING:
     import numpy as np
@@ -31,6 +31,7 @@ class _Detector:
     """
 
     def __init__(self, model_path: str, config: TagConfig) -> None:
+        import_ultralytics()
         from ultralytics import YOLO
 
         self.path = model_path

@@ -104,7 +104,18 @@ def _ultralytics_weights_dir() -> Path | None:
     return Path(weights) if isinstance(weights, str) else None
 
 
+def import_ultralytics() -> None:
+    """Import ultralytics with its logger on stderr. It logs to the stdout of the moment it is
+    imported, and on a fresh machine its import says "Creating new Ultralytics Settings file":
+    on stdout that would come before ``--json``'s result."""
+    if "ultralytics" in sys.modules:
+        return
+    with contextlib.redirect_stdout(sys.stderr):
+        import ultralytics  # noqa: F401
+
+
 def _download(name: str, origin: str) -> str:
+    import_ultralytics()
     from ultralytics.utils import checks
     from ultralytics.utils.downloads import attempt_download_asset
 

@@ -19,7 +19,7 @@ from real2sim.tag.cache import _cache_key, _read_cache, _write_cache
 from real2sim.tag.config import TagConfig, _check_config, result_params
 from real2sim.tag.detector import _detect_all, _ultralytics_quiet
 from real2sim.tag.images import _collect, _Image, _in_original
-from real2sim.tag.model import model_format, model_sha256, resolve_model
+from real2sim.tag.model import import_ultralytics, model_format, model_sha256, resolve_model
 from real2sim.tag.nodes import _tag_node
 
 
@@ -90,7 +90,7 @@ def _tag_images(
 ) -> int:
     """Run the model over ``todo``, adding each result to ``found`` and the cache; returns how
     many images were tagged (an undecodable working copy becomes a warning)."""
-    import ultralytics  # noqa: F401  (its import configures the logger _ultralytics_quiet takes over)
+    import_ultralytics()  # its import configures the logger _ultralytics_quiet takes over
 
     cached = len(found)
     total = cached + len(todo)
