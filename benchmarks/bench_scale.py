@@ -5,20 +5,28 @@
    n_envs 1 (checks off) and 4 / 8 / 16 (the numpy environments, fused Adam), in one run.
 2. Exact TA per (start, episode) under random transit, paper object set, a random walk's
    trajectory: ta_time, and ta_set now (search, then the integer program) against the former
-   search alone, same values checked.
+   search alone, same values checked. With --ta-baseline DIR, ta_time alone is also timed
+   with the code of an earlier checkout on the same cases (same values checked), scan by scan.
 
     python benchmarks/bench_scale.py                       # 8192 steps; 3 scans x 3 x 5
     python benchmarks/bench_scale.py --steps 50000 --scans all --episodes 5 --starts 10
+    git worktree add /tmp/issue17 33bcd22   # the code when issue 17 was filed
+    python benchmarks/bench_scale.py --skip-training --skip-ta-set --scans all --episodes 2 \
+        --starts 3 --ta-baseline /tmp/issue17
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import random
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from real2sim import domify, mp3d
 from real2sim.evaluate import env, optimum, protocol, rules
@@ -123,6 +131,56 @@ def ta_times(document: dict, episodes: int, starts: int) -> dict[str, list[float
     return times
 
 
+def ta_time_only(document: dict, episodes: int, starts: int) -> list[tuple[float, int]]:
+    """Seconds and agreement of ``ta_time`` alone on the cases of :func:`ta_times` (the same
+    walks), with only what every version of real2sim since issue 15 has: for ``--ta-baseline``,
+    which runs this in an older checkout."""
+    dom = paper_random_dom(document, episodes)
+    rng = random.Random(0)
+    measured = []
+    for e in range(episodes):
+        search = optimum.EpisodeSearch(dom.episode(e), no_stay=True)
+        for start in protocol.choose_starts(dom, starts, 0, no_stay=True):
+            best = search.optimum(start)
+            walk = [start]
+            for _ in range(dom.steps - 1):
+                moves = dom.moves(walk[-1], no_stay=True)
+                walk.append(moves[rng.randrange(len(moves))])
+            search.suffix_sets(dom.node_index(start), best.value)
+            began = time.perf_counter()
+            agreement = search.alignment(best, walk).agreement
+            measured.append((time.perf_counter() - began, agreement))
+        search.clear_cache()
+    return measured
+
+
+def _ta_time_at(checkout: Path, shared: Path, name: str, episodes: int, starts: int) -> Any:
+    """:func:`ta_time_only` on scan ``name`` with the real2sim of ``checkout`` (a subprocess
+    whose import path starts there)."""
+    completed = subprocess.run(
+        [
+            sys.executable,
+            __file__,
+            "--ta-time-only",
+            "--shared",
+            str(shared),
+            "--scans",
+            name,
+            "--episodes",
+            str(episodes),
+            "--starts",
+            str(starts),
+        ],
+        env={**os.environ, "PYTHONPATH": str(checkout)},
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if completed.returncode != 0:
+        sys.exit(f"--ta-baseline {checkout}: the baseline run failed:\n{completed.stderr}")
+    return json.loads(completed.stdout)
+
+
 def _figures(seconds: list[float]) -> str:
     return f"{statistics.mean(seconds) * 1000:>8.1f} ms mean {max(seconds):>6.2f} s worst"
 
@@ -139,11 +197,25 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=5)
     parser.add_argument("--skip-training", action="store_true")
     parser.add_argument("--skip-ta", action="store_true")
+    parser.add_argument(
+        "--ta-baseline",
+        type=Path,
+        help="a checkout of an earlier real2sim (git worktree add DIR COMMIT): ta_time is also "
+        "timed with its code on the same cases, scan by scan in the same run",
+    )
+    parser.add_argument(
+        "--skip-ta-set", action="store_true", help="only ta_time (with --ta-baseline: alone)"
+    )
+    parser.add_argument("--ta-time-only", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     scans = {
         scan.scan: scan.document
         for scan in mp3d.run(mp3d.ImportConfig(connectivity=(args.shared / "data" / "mp3d",)))
     }
+    if args.ta_time_only:  # the baseline's side of --ta-baseline: JSON on stdout
+        names = list(PAPER_SCANS) if args.scans == "all" else args.scans.split(",")
+        print(json.dumps([ta_time_only(scans[n], args.episodes, args.starts) for n in names]))
+        return
     if not args.skip_training:
         training_throughput(
             scans["Z6MFQCViBuw"], args.steps, [int(n) for n in args.envs.split(",")]
@@ -158,21 +230,38 @@ def main() -> None:
     )
     every: dict[str, list[float]] = {}
     for name in names:
-        times = ta_times(scans[name], args.episodes, args.starts)
-        times["both now"] = [a + b for a, b in zip(times["ta_time"], times["ta_set"], strict=True)]
-        times["both former"] = [
-            a + b for a, b in zip(times["ta_time"], times["ta_set former"], strict=True)
-        ]
+        times = {} if args.skip_ta_set else ta_times(scans[name], args.episodes, args.starts)
+        if args.ta_baseline is not None:
+            now = ta_time_only(scans[name], args.episodes, args.starts)
+            (then,) = _ta_time_at(args.ta_baseline, args.shared, name, args.episodes, args.starts)
+            assert [a for _, a in now] == [a for _, a in then], f"{name}: TA values differ"
+            times["ta_time alone"] = [s for s, _ in now]
+            times["ta_time baseline"] = [s for s, _ in then]
+            print(
+                f"{name:<12} ta_time alone {_figures(times['ta_time alone'])} | at the baseline "
+                f"{_figures(times['ta_time baseline'])} (same values)",
+                flush=True,
+            )
+        if "ta_time" in times:
+            times["both now"] = [
+                a + b for a, b in zip(times["ta_time"], times["ta_set"], strict=True)
+            ]
+            times["both former"] = [
+                a + b for a, b in zip(times["ta_time"], times["ta_set former"], strict=True)
+            ]
+            print(
+                f"{name:<12} ta_time {_figures(times['ta_time'])} | ta_set "
+                f"{_figures(times['ta_set'])} | ta_set former {_figures(times['ta_set former'])}",
+                flush=True,
+            )
         for reading, seconds in times.items():
             every.setdefault(reading, []).extend(seconds)
-        print(
-            f"{name:<12} ta_time {_figures(times['ta_time'])} | ta_set {_figures(times['ta_set'])}"
-            f" | ta_set former {_figures(times['ta_set former'])}",
-            flush=True,
-        )
     print("all scans:")
     for reading, seconds in every.items():
-        print(f"  {reading:<14} {_figures(seconds)}")
+        print(f"  {reading:<16} {_figures(seconds)}")
+    if args.ta_baseline is not None:
+        ratio = statistics.mean(every["ta_time baseline"]) / statistics.mean(every["ta_time alone"])
+        print(f"  ta_time against the baseline {args.ta_baseline}: {ratio:.2f}x on the mean")
     speed_up = statistics.mean(every["both former"]) / statistics.mean(every["both now"])
     print(f"  both readings: {speed_up:.1f}x faster on the mean than the former search")
 

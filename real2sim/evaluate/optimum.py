@@ -107,10 +107,13 @@ _State = tuple[int, int, int, Any]  # (L, d, a, parent (v, i) or None)
 
 @dataclass(frozen=True)
 class _Suffixes:
-    """Suffix sets of one (start, value): per timestep, node -> (L array, d array) or a list."""
+    """Suffix sets of one (start, value): per timestep, node -> (L array, d array) or a list;
+    ``pairs`` holds the same sets as lists of ``(L, d)`` (the forward program tests a few states
+    at a time, where Python's loop beats numpy's set-up)."""
 
     value: int
     layers: list[dict[int, Any]]
+    pairs: list[dict[int, list[tuple[int, int]]]]
 
 
 class EpisodeSearch:
@@ -280,14 +283,23 @@ class EpisodeSearch:
         for t in range(self.steps - 1):
             here_next, live_next, new_next = masks[t + 1], live[t + 1], new[t + 1]
             target = agent[t + 1] if agent is not None else -1
+            # Nodes no optimal trajectory is at after t, and states whose agreement cannot reach
+            # the floor, are dropped before they are merged (the tests below would drop them).
+            on_next = suffix.layers[t + 1] if suffix is not None else None
+            future_next = agreement_future[t + 1] if agreement_future else None
             candidates: dict[int, dict[tuple[int, int], tuple[int, tuple[int, int]]]] = {}
             for v, states in layers[-1].items():
                 for u in succ[v]:
+                    if on_next is not None and u not in on_next:
+                        continue
                     found, keep, gain = here_next[u], live_next[u], 1 if u == target else 0
+                    least = agreement_floor - future_next[u] - gain if future_next else 0
                     bucket = candidates.get(u)
                     if bucket is None:
                         bucket = candidates[u] = {}
                     for i, (live_found, dead, agree, _) in enumerate(states):
+                        if agree < least:
+                            continue
                         merged = live_found | found
                         kept = merged & keep
                         key = (kept, dead + merged.bit_count() - kept.bit_count())
@@ -315,19 +327,28 @@ class EpisodeSearch:
                     bound = dead + count + min((keep & ~live_found).bit_count(), cap)
                     if bound >= threshold:
                         items.append((dead + count, agree, dead, live_found, parent))
-                if suffix is not None and items:
-                    alive = self._alive(suffix, t + 1, u, [(item[3], item[2]) for item in items])
-                    items = [item for item, ok in zip(items, alive, strict=True) if ok]
                 if not items:
                     continue
                 if beam is not None and agent is not None:
                     items.sort(key=_agreement_first, reverse=True)
                 else:
                     items.sort(key=_count_first, reverse=True)
-                front = _front(items, self._vector)
+                # Dominance before the suffix test: a state that dominates an alive one is alive
+                # (its objects and agreement complete whatever suffix completes the other), so
+                # the front of the alive states is the alive part of the front, and the beam can
+                # stop at its first ``beam`` alive front states.
                 if beam is not None:
-                    del front[beam:]
-                layer[u] = [(item[3], item[2], item[1], item[4]) for item in front]
+                    pairs = suffix.pairs[t + 1][u] if suffix is not None else None
+                    front = _beam_front(items, beam, pairs, suffix.value if suffix else 0)
+                else:
+                    front = _front(items, self._vector)
+                    if suffix is not None:
+                        alive = self._alive(
+                            suffix, t + 1, u, [(item[3], item[2]) for item in front]
+                        )
+                        front = [item for item, ok in zip(front, alive, strict=True) if ok]
+                if front:
+                    layer[u] = [(item[3], item[2], item[1], item[4]) for item in front]
             layers.append(layer)
         return layers
 
@@ -415,7 +436,7 @@ class EpisodeSearch:
                 }
                 for layer in layers
             ]
-        suffixes = _Suffixes(value, result)
+        suffixes = _Suffixes(value, result, layers)
         self._suffix[key] = suffixes
         return suffixes
 
@@ -442,7 +463,7 @@ class EpisodeSearch:
             return [False] * len(states)
         if isinstance(entry, tuple) and len(states) * len(entry[1]) < _ALIVE_IN_PYTHON:
             # A few pairs: Python's loop beats numpy's set-up (most calls, in the TA program).
-            pairs = list(zip(entry[0].tolist(), entry[1].tolist(), strict=True))
+            pairs = suffix.pairs[t][v]
             return [
                 any(dead + d + (live_found | bits).bit_count() >= value for bits, d in pairs)
                 for live_found, dead in states
@@ -632,6 +653,33 @@ def _front(items: list[_Item], vector: bool) -> list[_Item]:
                     break
         else:
             front.append(item)
+            inverses.append(~live_i)
+    return front
+
+
+def _beam_front(
+    items: list[_Item], width: int, pairs: list[tuple[int, int]] | None, value: int
+) -> list[_Item]:
+    """The first ``width`` items of ``_front(items)`` that some suffix set of ``pairs``
+    completes to ``value`` objects (``pairs`` None: no suffix test), without the rest."""
+    front: list[_Item] = []
+    inverses: list[int] = []
+    for item in items:
+        _, agree_i, dead_i, live_i, _ = item
+        for other, inverse in zip(front, inverses, strict=True):
+            if other[1] >= agree_i and other[2] >= dead_i:
+                missing = live_i & inverse
+                if not missing or (other[2] > dead_i and missing.bit_count() <= other[2] - dead_i):
+                    break
+        else:
+            if pairs is not None and not any(
+                dead_i + d + (live_i | bits).bit_count() >= value for bits, d in pairs
+            ):
+                # Not alive: neither is anything it dominates, so it need not join the front.
+                continue
+            front.append(item)
+            if len(front) == width:
+                break
             inverses.append(~live_i)
     return front
 
