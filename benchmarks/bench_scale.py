@@ -262,8 +262,9 @@ def main() -> None:
     if args.ta_baseline is not None:
         ratio = statistics.mean(every["ta_time baseline"]) / statistics.mean(every["ta_time alone"])
         print(f"  ta_time against the baseline {args.ta_baseline}: {ratio:.2f}x on the mean")
-    speed_up = statistics.mean(every["both former"]) / statistics.mean(every["both now"])
-    print(f"  both readings: {speed_up:.1f}x faster on the mean than the former search")
+    if "both now" in every:
+        speed_up = statistics.mean(every["both former"]) / statistics.mean(every["both now"])
+        print(f"  both readings: {speed_up:.1f}x faster on the mean than the former search")
 
 
 if __name__ == "__main__":
