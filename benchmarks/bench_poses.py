@@ -455,7 +455,8 @@ def mappers(args: argparse.Namespace, root: Path) -> None:
     for label, photos, matcher, size in sets:
         workspace = root / f"{photos.name}-workspace"
         ingest_capture(photos, workspace, size)
-        # per-folder: a camera per node (the default); single: one camera for all the photos
+        # auto (the default): a camera per node, one for all photos with global; per-folder: a
+        # camera per node; single: one camera for all the photos
         # (each mode extracts its own features: the cameras are made with them).
         for camera_mode in args.camera_modes.split(","):
             shared_seconds = 0.0
