@@ -152,8 +152,15 @@ def test_each_mapper_registers_the_fox_photos_near_their_known_poses(
     assert nx.is_connected(graph)
     assert run.terminal == ""
     # The fox photos carry no EXIF focal length: with the camera mode auto the global mapper
-    # shares one camera among them, which leaves it nothing to warn about.
-    assert not [w for w in result.warnings if "focal-length prior" in w], result.warnings
+    # shares one camera among them. That was right here (320 px) and a quarter of the scene
+    # off at 1600 px, so a global run without priors always says to check its model.
+    unsure = [w for w in result.warnings if "focal-length prior" in w]
+    if mapper == "global":
+        (warning,) = unsure
+        assert "1 camera(s) have no focal-length prior" in warning, warning
+        assert "a quarter of the scene off" in warning and "show --points" in warning
+    else:
+        assert not unsure, result.warnings
     cameras = result.poses["cameras"]
     assert len(cameras) == (1 if mapper == "global" else 5), cameras
     used = "per-camera-model" if mapper == "global" else "per-folder"
@@ -166,7 +173,7 @@ def test_global_mapping_with_a_camera_per_node_warns_of_its_focal_lengths(
 ) -> None:
     result = mapper_runs["global per-folder"].result
     (unsure,) = [w for w in result.warnings if "focal-length prior" in w]
-    assert "5 camera(s) have no focal-length prior" in unsure and "at most 5 photos" in unsure
+    assert "5 camera(s) have no focal-length prior" in unsure and "only 5 photos" in unsure
     assert "--camera-mode auto or single" in unsure
     # It used the five cameras it was asked for.
     assert len(result.poses["cameras"]) == 5

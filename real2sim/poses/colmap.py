@@ -329,14 +329,13 @@ def _map_global(
         with pycolmap.Database.open(str(calibrated)) as db:
             cameras = db.read_all_cameras()
             photos_of = Counter(int(image.camera_id) for image in db.read_all_images())
-        unconstrained = [
+        without_prior = [
             photos_of[int(camera.camera_id)]
             for camera in cameras
             if not camera.has_prior_focal_length
-            and photos_of[int(camera.camera_id)] < GLOBAL_CALIBRATION_PHOTOS
         ]
-        if unconstrained:
-            warnings.append(_global_without_priors(len(unconstrained), max(unconstrained)))
+        if without_prior:
+            warnings.append(_global_without_priors(len(without_prior), min(without_prior)))
         calibration = pycolmap.ViewGraphCalibrationOptions()
         calibration.random_seed = config.seed
         if not pycolmap.calibrate_view_graph(calibrated, calibration):
@@ -355,17 +354,28 @@ def _map_global(
 GLOBAL_CALIBRATION_PHOTOS = 10
 """A camera without a focal-length prior shared by fewer photos than this leaves the global
 mapper's focal calibration to too few pairs (fox: 37% of the extent off with a camera per node
-of about 5 photos; 0.14% with one camera for all 50)."""
+of about 5 photos; 0.14% with one camera for all 50 at 800 px)."""
 
 
-def _global_without_priors(cameras: int, most: int) -> str:
+def _global_without_priors(cameras: int, fewest: int) -> str:
+    """The warning of a global run with cameras that have no focal-length prior: with few
+    photos a camera it was wrong every time measured; with one camera for all it was right at
+    800 and 480 px and wrong at 1600 px (fox, docs/poses.md), so it is always worth a look."""
+    if fewest < GLOBAL_CALIBRATION_PHOTOS:
+        return (
+            f"global mapper: {cameras} camera(s) have no focal-length prior (EXIF "
+            f"FocalLengthIn35mmFilm), some with only {fewest} photos, too few for global "
+            "mapping to calibrate their focal lengths: with a camera per node it has registered "
+            "every photo yet placed the cameras a third of the scene off. Check the model "
+            "(real2sim show --points); if one camera took the photos, use --camera-mode auto "
+            "or single; or use --mapper incremental, which does not need one."
+        )
     return (
         f"global mapper: {cameras} camera(s) have no focal-length prior (EXIF "
-        f"FocalLengthIn35mmFilm) and at most {most} photos each, too few for global mapping to "
-        "calibrate their focal lengths: with a camera per node it has registered every photo yet "
-        "placed the cameras a third of the scene off. Check the model (real2sim show --points); "
-        "if one camera took the photos, use --camera-mode auto or single; or use --mapper "
-        "incremental, which does not need one."
+        "FocalLengthIn35mmFilm). Without one, global mapping has been right on some captures "
+        "and, on the same photos at another size, has registered every photo yet placed the "
+        "cameras a quarter of the scene off, which nothing in the model shows. Check it "
+        "(real2sim show --points), or use --mapper incremental, which does not need one."
     )
 
 
