@@ -228,6 +228,13 @@ def main() -> None:
         f"== exact TA (ta_time + ta_set) per (start, episode): {args.starts} starts x "
         f"{args.episodes} episodes, random transit, paper objects, a random walk"
     )
+    began = time.perf_counter()
+    ta_time_only(scans[names[0]], 1, 1)
+    print(
+        f"  compiled search ready in {time.perf_counter() - began:.1f} s (numba compiles it on a "
+        "machine's first run, then loads it from its cache; not counted below)",
+        flush=True,
+    )
     every: dict[str, list[float]] = {}
     for name in names:
         times = {} if args.skip_ta_set else ta_times(scans[name], args.episodes, args.starts)

@@ -130,10 +130,12 @@ def _random_case(rng: random.Random, nodes: int, steps: int, objects: int) -> di
 def _assert_matches_enumeration(document: dict[str, Any], rng: random.Random) -> None:
     dom = DomView(document)
     episode = dom.episode(0)
-    for no_stay in (False, True):
+    # Both programs, compiled (the default) and in Python, against enumeration.
+    for no_stay, compiled in ((False, True), (True, True), (False, False), (True, False)):
         if no_stay and not all(dom.neighbours):
             continue
-        search = optimum.EpisodeSearch(episode, no_stay)
+        search = optimum.EpisodeSearch(episode, no_stay, compiled=compiled)
+        assert search._compiled == compiled
         for start in dom.node_ids:
             value, optimal = optimum.brute_force(episode, start, no_stay)
             best = search.optimum(start)

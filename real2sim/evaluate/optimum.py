@@ -114,12 +114,19 @@ class _Suffixes:
     value: int
     layers: list[dict[int, Any]]
     pairs: list[dict[int, list[tuple[int, int]]]]
+    flat: Any = None
+    """For the compiled program: ``(on, begin, end, L, d)``, ``on[t, v]`` whether an optimal
+    trajectory can be at v at t and ``[begin[t, v], end[t, v])`` its sets in ``L``, ``d``."""
 
 
 class EpisodeSearch:
     """Exact search on one episode; the per-episode tables are shared by every start."""
 
-    def __init__(self, episode: Episode, no_stay: bool = False) -> None:
+    def __init__(
+        self, episode: Episode, no_stay: bool = False, compiled: bool | None = None
+    ) -> None:
+        """``compiled``: run the forward programs compiled (:mod:`real2sim.evaluate.compiled`);
+        the default where the objects fit 64 bits. False runs them in Python (same results)."""
         self.episode = episode
         self.no_stay = no_stay
         self.dom = episode.dom
@@ -129,6 +136,8 @@ class EpisodeSearch:
         self._live, self._findable, self._new = self._tables()
         self._suffix: dict[tuple[int, int], _Suffixes] = {}
         self._vector = len(self.dom.objects) <= _VECTOR_LIMIT
+        self._compiled = self._vector if compiled is None else compiled and self._vector
+        self._arrays: tuple[Any, ...] | None = None
         self._derived: dict[Any, Any] = {}
         self._edge_arrays: tuple[Any, Any, Any] | None = None
         self._found: Any = None
@@ -164,6 +173,22 @@ class EpisodeSearch:
                     dtype=bool,
                 ).reshape(self.steps, len(self.succ), count)
         return self._found
+
+    def _episode_arrays(self) -> tuple[Any, ...]:
+        """(successors' begin, successors, masks, live, new) as arrays (cached)."""
+        if self._arrays is None:
+            import numpy as np
+
+            begin = np.cumsum([0] + [len(moves) for moves in self.succ], dtype=np.int64)
+            flat = np.array([u for moves in self.succ for u in moves], dtype=np.int64)
+            self._arrays = (
+                begin,
+                flat,
+                np.array(self.masks, dtype=np.uint64).reshape(self.steps, len(self.succ)),
+                np.array(self._live, dtype=np.uint64).reshape(self.steps, len(self.succ)),
+                np.array(self._new, dtype=np.int64).reshape(self.steps, len(self.succ)),
+            )
+        return self._arrays
 
     def clear_cache(self) -> None:
         """Forget the suffix sets kept for TA (they are per start; free them between starts)."""
@@ -222,14 +247,24 @@ class EpisodeSearch:
             )
         reachable = self._findable[0][r].bit_count()
         upper = min(reachable, self.masks[0][r].bit_count() + self._new[0][r])
-        layers = self._forward(r, threshold=0, beam=BEAM_WIDTH)
-        lower, trajectory = self._best(layers, threshold=0)
+        if self._compiled:
+            lower, trajectory = self._compiled_best(self._run(r, 0, beam=BEAM_WIDTH), 0, False)
+        else:
+            layers = self._forward(r, threshold=0, beam=BEAM_WIDTH)
+            lower, trajectory = self._best(layers, threshold=0)
         value, states = lower, 0
         if lower < upper:
-            exact = self._forward(r, threshold=lower + 1)
-            states = sum(len(states_at) for layer in exact for states_at in layer.values())
-            if exact[-1]:
-                value, trajectory = self._best(exact, threshold=lower + 1)
+            if self._compiled:
+                run = self._run(r, lower + 1)
+                states = len(run[1])
+                found, path = self._compiled_best(run, lower + 1, False)
+                if path:
+                    value, trajectory = found, path
+            else:
+                exact = self._forward(r, threshold=lower + 1)
+                states = sum(len(states_at) for layer in exact for states_at in layer.values())
+                if exact[-1]:
+                    value, trajectory = self._best(exact, threshold=lower + 1)
         return Optimum(
             start=start,
             value=value,
@@ -352,6 +387,78 @@ class EpisodeSearch:
             layers.append(layer)
         return layers
 
+    def _run(
+        self,
+        r: int,
+        threshold: int,
+        agent: Sequence[int] | None = None,
+        beam: int | None = None,
+        suffix: _Suffixes | None = None,
+        agreement_floor: int = 0,
+        agreement_future: Any = None,
+        object_future: _ObjectFuture | None = None,
+    ) -> tuple[Any, ...]:
+        """:meth:`_forward` compiled: the same arguments (``agreement_future`` as a (T, n)
+        array), its layers as the flat arrays of :func:`real2sim.evaluate.compiled.forward`."""
+        import numpy as np
+
+        from real2sim.evaluate import compiled
+
+        begin, flat, masks, live, new = self._episode_arrays()
+        steps = masks.shape[0]
+        agent_array = np.array(agent if agent is not None else [-1] * steps, dtype=np.int64)
+        if suffix is not None:
+            on, suffix_begin, suffix_end, suffix_live, suffix_dead = suffix.flat
+        else:
+            on = np.zeros((1, 1), dtype=bool)
+            suffix_begin = suffix_end = np.zeros((1, 1), dtype=np.int64)
+            suffix_live, suffix_dead = np.zeros(0, np.uint64), np.zeros(0, np.int64)
+        future = agreement_future if agreement_future is not None else np.zeros((1, 1), np.int64)
+        objects_value, objects_top, levels = 0, 0, np.zeros((1, 1, 1), dtype=np.uint64)
+        if object_future is not None and object_future.value:
+            objects_value, objects_top = object_future.value, object_future.top
+            levels = object_future.table()
+        return compiled.forward(
+            r,
+            steps,
+            begin,
+            flat,
+            masks,
+            live,
+            new,
+            agent_array,
+            threshold,
+            beam or 0,
+            beam is not None and agent is not None,
+            suffix is not None,
+            on,
+            suffix_begin,
+            suffix_end,
+            suffix_live,
+            suffix_dead,
+            suffix.value if suffix is not None else 0,
+            agreement_floor,
+            agreement_future is not None,
+            future,
+            objects_value,
+            objects_top,
+            levels,
+        )
+
+    @staticmethod
+    def _compiled_best(
+        run: tuple[Any, ...], threshold: int, agreement_only: bool
+    ) -> tuple[int, list[int]]:
+        """(:meth:`_best` or :meth:`_best_agreement`)'s answer from a compiled run: the best
+        final state's objects (or agreement) and trajectory; an empty trajectory if none."""
+        from real2sim.evaluate import compiled
+
+        layer_begin, node, kept_live, dead, agree, parent = run
+        figure, path = compiled.best_final(
+            layer_begin, node, kept_live, dead, agree, parent, threshold, agreement_only
+        )
+        return int(figure), path.tolist()
+
     def _best(self, layers: list[dict[int, list[_State]]], threshold: int) -> tuple[int, list[int]]:
         """The best final state (most objects, then most agreement) and its trajectory."""
         best: tuple[int, int, int, int] | None = None
@@ -423,8 +530,30 @@ class EpisodeSearch:
                     layer[v] = _maximal(bucket, self._vector)
             layers[t] = layer
         result: list[dict[int, Any]] = list(layers)
+        flat = None
         if len(self.dom.objects) <= _VECTOR_LIMIT:
             import numpy as np
+
+            on = np.zeros((steps, n), dtype=bool)
+            begin = np.zeros((steps, n), dtype=np.int64)
+            end = np.zeros((steps, n), dtype=np.int64)
+            ordered = [
+                (t, v, states) for t, layer in enumerate(layers) for v, states in layer.items()
+            ]
+            at = 0
+            for t, v, states in ordered:
+                on[t, v] = True
+                begin[t, v] = at
+                at += len(states)
+                end[t, v] = at
+            every = [pair for _, _, states in ordered for pair in states]
+            flat = (
+                on,
+                begin,
+                end,
+                np.fromiter((pair[0] for pair in every), dtype=np.uint64, count=len(every)),
+                np.fromiter((pair[1] for pair in every), dtype=np.int64, count=len(every)),
+            )
 
             result = [
                 {
@@ -436,7 +565,7 @@ class EpisodeSearch:
                 }
                 for layer in layers
             ]
-        suffixes = _Suffixes(value, result, layers)
+        suffixes = _Suffixes(value, result, layers, flat)
         self._suffix[key] = suffixes
         return suffixes
 
@@ -508,9 +637,18 @@ class EpisodeSearch:
         # (so it always ends in one). The exact program then only keeps states that can beat it.
         future = self._agreement_future(agent, suffix)
         start_agree = 1 if agent[0] == r else 0
-        upper = start_agree + future[0][r]
-        layers = self._forward(r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix)
-        lower, best = self._best_agreement(layers, optimum.value)
+        upper = start_agree + int(future[0][r])
+        if self._compiled:
+            lower, best = self._compiled_best(
+                self._run(r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix),
+                optimum.value,
+                True,
+            )
+        else:
+            layers = self._forward(
+                r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix
+            )
+            lower, best = self._best_agreement(layers, optimum.value)
         states = 0
         by_object = None
         if lower < upper:  # the object-aware bound costs a little: only when it can help
@@ -519,7 +657,21 @@ class EpisodeSearch:
             start_live = start_bits & self._live[0][r]
             start_dead = start_bits.bit_count() - start_live.bit_count()
             upper = min(upper, start_agree + by_object.bound(0, r, start_live, start_dead))
-        if lower < upper:
+        if lower < upper and self._compiled:
+            run = self._run(
+                r,
+                optimum.value,
+                agent,
+                suffix=suffix,
+                agreement_floor=lower + 1,
+                agreement_future=future,
+                object_future=by_object,
+            )
+            states = len(run[1])
+            _, path = self._compiled_best(run, optimum.value, True)
+            if path:
+                best = path
+        elif lower < upper:
             layers = self._forward(
                 r,
                 optimum.value,
@@ -536,8 +688,18 @@ class EpisodeSearch:
         agreement = sum(1 for a, b in zip(aligned, trajectory, strict=True) if a == b)
         return Alignment(agreement, self.steps, aligned, states)
 
-    def _agreement_future(self, agent: Sequence[int], suffix: _Suffixes) -> list[list[int]]:
-        """future[t][v]: the most agreement after t of a walk from v through suffix-set nodes."""
+    def _agreement_future(self, agent: Sequence[int], suffix: _Suffixes) -> Any:
+        """future[t][v]: the most agreement after t of a walk from v through suffix-set nodes
+        (a (T, n) array when the programs run compiled, else lists)."""
+        if self._compiled:
+            import numpy as np
+
+            from real2sim.evaluate import compiled
+
+            begin, flat = self._episode_arrays()[:2]
+            return compiled.agreement_future(
+                begin, flat, suffix.flat[0], np.array(agent, dtype=np.int64)
+            )
         n, succ, layers = len(self.succ), self.succ, suffix.layers
         future = [[0] * n for _ in range(self.steps)]
         for t in range(self.steps - 2, -1, -1):
@@ -719,6 +881,19 @@ class _ObjectFuture:
         self.live = live
         self.top = int(gain.shape[0]) if gain is not None else 0  # gains are at most T - 1
         self._levels: dict[tuple[int, int], list[int]] = {}
+        self._table: Any = None
+
+    def table(self) -> Any:
+        """:meth:`levels` of every (t, v) as one (T, n, T + 1) uint64 array (cached)."""
+        if self._table is None:
+            import numpy as np
+
+            from real2sim.evaluate import compiled
+
+            self._table = compiled.gain_levels(
+                self.gain, np.array(self.objects, dtype=np.int64), self.top
+            )
+        return self._table
 
     @classmethod
     def of(
@@ -732,6 +907,20 @@ class _ObjectFuture:
         source, target, begins = search._edges()
         if not len(source) or not objects:  # a bound that never prunes (value 0)
             return cls(0, [], None, search._live)
+        if search._compiled:
+            from real2sim.evaluate import compiled
+
+            begin, flat, masks = search._episode_arrays()[:3]
+            gains = compiled.object_gains(
+                begin,
+                flat,
+                masks,
+                suffix.flat[0],
+                np.array(agent, dtype=np.int64),
+                np.array(objects, dtype=np.int64),
+                cls.NONE,
+            )
+            return cls(suffix.value, objects, gains, search._live)
         found = search._found_table()[:, :, objects]  # (T, n, K)
         on = np.zeros((steps, n), dtype=bool)
         for t, layer in enumerate(suffix.layers):

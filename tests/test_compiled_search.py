@@ -1,0 +1,121 @@
+"""The compiled forward programs (issue 17, item 2) are replicas of the Python ones: on random
+DOMs and on real Matterport3D scans under random transit (skipped without ../shared), the
+optimum, its trajectory, lower bound and state count, and TA with its aligned trajectory and
+state count are the same whichever runs; episodes of more than 64 objects run in Python."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from real2sim import domify, mp3d
+from real2sim.evaluate import optimum, protocol, rules
+from real2sim.evaluate.task import DomView
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+
+def _walk(dom: DomView, start: str, rng: random.Random, no_stay: bool) -> list[str]:
+    walk = [start]
+    for _ in range(dom.steps - 1):
+        moves = dom.moves(walk[-1], no_stay)
+        walk.append(moves[rng.randrange(len(moves))])
+    return walk
+
+
+def _both(dom: DomView, episode: int, no_stay: bool, starts: list[str], seed: int) -> int:
+    """Compare the two programs on ``starts``; the number of exact TA passes that ran."""
+    fast = optimum.EpisodeSearch(dom.episode(episode), no_stay)
+    slow = optimum.EpisodeSearch(dom.episode(episode), no_stay, compiled=False)
+    assert fast._compiled and not slow._compiled
+    rng = random.Random(seed)
+    proofs = 0
+    for start in starts:
+        best, reference = fast.optimum(start), slow.optimum(start)
+        assert best == reference
+        walks = [_walk(dom, start, rng, no_stay) for _ in range(2)]
+        walks.append(list(best.trajectory[:1]) + _walk(dom, start, rng, no_stay)[1:])
+        for walk in walks:
+            aligned, expected = fast.alignment(best, walk), slow.alignment(reference, walk)
+            assert aligned == expected, (start, walk)
+            proofs += aligned.states > 0
+    return proofs
+
+
+def _random_document(rng: random.Random, nodes: int, steps: int, objects: int) -> dict[str, Any]:
+    edges = [(a, b) for a in range(nodes) for b in range(a + 1, nodes) if rng.random() < 0.35]
+    edges += [(v - 1, v) for v in range(1, nodes)]  # connected: no_stay always has moves
+    paths = {
+        f"o{k}": [rng.randrange(nodes)] * steps
+        if rng.random() < 0.3
+        else [rng.randrange(nodes) for _ in range(steps)]
+        for k in range(objects)
+    }
+    return {
+        "format": "real2sim/dom",
+        "version": 1,
+        "params": {"scenario": "random"},
+        "graph": {
+            "directed": False,
+            "multigraph": False,
+            "graph": {},
+            "nodes": [{"id": str(v)} for v in range(nodes)],
+            "edges": [{"source": str(a), "target": str(b)} for a, b in edges],
+        },
+        "steps": steps,
+        "objects": [{"name": name} for name in paths],
+        "episodes": [
+            {"episode": 1, "seed": 1, "paths": {k: [str(v) for v in p] for k, p in paths.items()}}
+        ],
+    }
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(
+    seed=st.integers(0, 10**6),
+    nodes=st.integers(2, 12),
+    steps=st.integers(1, 14),
+    objects=st.integers(0, 64),
+)
+def test_the_compiled_programs_replicate_the_python_ones_on_random_doms(
+    seed: int, nodes: int, steps: int, objects: int
+) -> None:
+    rng = random.Random(seed)
+    dom = DomView(_random_document(rng, nodes, steps, objects))
+    for no_stay in (False, True):
+        _both(dom, 0, no_stay, dom.node_ids[:4], seed)
+
+
+def test_more_than_64_objects_run_in_python() -> None:
+    rng = random.Random(3)
+    dom = DomView(_random_document(rng, 6, 6, 70))
+    search = optimum.EpisodeSearch(dom.episode(0))
+    assert not search._compiled
+    best = search.optimum("0")
+    assert best.value == optimum.brute_force(dom.episode(0), "0")[0]
+
+
+@pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
+@pytest.mark.parametrize("scan", ["8194nk5LbLH", "EU6Fwq7SyZv", "x8F5xyUWy9e"])
+def test_the_compiled_programs_replicate_the_python_ones_on_matterport_scans(scan: str) -> None:
+    """The paper's setting: random transit, the paper's object set, no staying, T = 30;
+    EU6Fwq7SyZv and x8F5xyUWy9e are the scans where exact TA was slowest."""
+    scans = mp3d.run(mp3d.ImportConfig(connectivity=(SHARED / "data" / "mp3d",)))
+    document = next(s.document for s in scans if s.scan == scan)
+    group = {
+        scenario: domify.run(
+            domify.DomifyConfig(scenario=scenario, steps=30, episodes=2, seed=0), document
+        ).document
+        for scenario in ("static", "random", "semi-routine", "routine")
+    }
+    dom = DomView(rules.common_objects(group, scan, [])["random"])
+    proofs = 0
+    for episode in range(2):
+        starts = protocol.choose_starts(dom, 3, episode, no_stay=True)
+        proofs += _both(dom, episode, True, starts, episode)
+    assert proofs > 0  # the exact TA pass ran, not only the beam
