@@ -6,6 +6,7 @@ state count are the same whichever runs; episodes of more than 64 objects run in
 from __future__ import annotations
 
 import random
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +90,23 @@ def test_the_compiled_programs_replicate_the_python_ones_on_random_doms(
     dom = DomView(_random_document(rng, nodes, steps, objects))
     for no_stay in (False, True):
         _both(dom, 0, no_stay, dom.node_ids[:4], seed)
+
+
+def test_where_the_compiled_programs_do_not_load_the_search_runs_in_python(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rng = random.Random(5)
+    dom = DomView(_random_document(rng, 6, 6, 8))
+    expected = optimum.EpisodeSearch(dom.episode(0)).optimum("0")
+    monkeypatch.setitem(sys.modules, "real2sim.evaluate.compiled", None)  # import fails
+    monkeypatch.setattr(optimum, "_LOADED", [])
+    search = optimum.EpisodeSearch(dom.episode(0))
+    assert not search._compiled
+    assert search.optimum("0") == expected
+    optimum.EpisodeSearch(dom.episode(0))
+    warning = capsys.readouterr().err
+    assert warning.count("the compiled exact search did not load") == 1  # said once
+    assert "NUMBA_CACHE_DIR" in warning
 
 
 def test_more_than_64_objects_run_in_python() -> None:

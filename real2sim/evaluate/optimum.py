@@ -68,6 +68,31 @@ _ALIVE_IN_PYTHON = 24
 """Suffix tests of fewer (states x suffix sets) than this run in Python, larger ones in numpy."""
 
 
+_LOADED: list[bool] = []
+"""Whether the compiled programs loaded, once known (see :func:`compiled_available`)."""
+
+
+def compiled_available() -> bool:
+    """Do the compiled programs load here? Where numba is missing or cannot keep its cache
+    (the package's folder and the user's cache both read-only), the search runs in Python,
+    with the same results, and says so once."""
+    if not _LOADED:
+        try:
+            import real2sim.evaluate.compiled  # noqa: F401
+        except (ImportError, RuntimeError, OSError) as error:
+            from real2sim.console import warn
+
+            warn(
+                f"the compiled exact search did not load ({error}); it runs in Python instead: "
+                "the same results, about 10x slower. If numba cannot write its cache, set "
+                "NUMBA_CACHE_DIR to a writable folder."
+            )
+            _LOADED.append(False)
+        else:
+            _LOADED.append(True)
+    return _LOADED[0]
+
+
 @dataclass(frozen=True)
 class Optimum:
     """The optimum of one (episode, start)."""
@@ -136,7 +161,7 @@ class EpisodeSearch:
         self._live, self._findable, self._new = self._tables()
         self._suffix: dict[tuple[int, int], _Suffixes] = {}
         self._vector = len(self.dom.objects) <= _VECTOR_LIMIT
-        self._compiled = self._vector if compiled is None else compiled and self._vector
+        self._compiled = self._vector and (compiled_available() if compiled is None else compiled)
         self._arrays: tuple[Any, ...] | None = None
         self._derived: dict[Any, Any] = {}
         self._edge_arrays: tuple[Any, Any, Any] | None = None
