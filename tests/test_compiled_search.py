@@ -1,7 +1,8 @@
-"""The compiled forward programs (issue 17, item 2) are replicas of the Python ones: on random
-DOMs and on real Matterport3D scans under random transit (skipped without ../shared), the
-optimum, its trajectory, lower bound and state count, and TA with its aligned trajectory and
-state count are the same whichever runs; episodes of more than 64 objects run in Python."""
+"""The compiled programs (issue 17, item 2) are replicas of the Python ones: on random DOMs
+and on real Matterport3D scans under random transit (skipped without ../shared), the optimum,
+its trajectory, lower bound and state count, the suffix sets, and TA with its aligned
+trajectory and state count are the same whichever runs; episodes of more than 64 objects, and
+machines where the compiled code does not load, run in Python."""
 
 from __future__ import annotations
 
@@ -39,6 +40,10 @@ def _both(dom: DomView, episode: int, no_stay: bool, starts: list[str], seed: in
     for start in starts:
         best, reference = fast.optimum(start), slow.optimum(start)
         assert best == reference
+        r = dom.node_index(start)
+        sets, expected_sets = fast.suffix_sets(r, best.value), slow.suffix_sets(r, best.value)
+        assert sets.pairs == expected_sets.pairs  # the same sets at each (t, v), in order
+        assert [list(layer) for layer in sets.layers] == [list(la) for la in expected_sets.layers]
         walks = [_walk(dom, start, rng, no_stay) for _ in range(2)]
         walks.append(list(best.trajectory[:1]) + _walk(dom, start, rng, no_stay)[1:])
         for walk in walks:

@@ -451,3 +451,116 @@ def object_gains(
                     gains[t, v, k] = none
         every = now
     return gains
+
+
+@njit(cache=True)
+def suffix_sets(
+    r: int, value: int, succ_begin: np.ndarray, succ: np.ndarray, masks: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`EpisodeSearch.suffix_sets` on arrays: ``(on, begin, end, L, d)`` as in
+    ``_Suffixes.flat``, each (t, v)'s sets in the Python program's order."""
+    steps, n = masks.shape
+    # The prefix union: what some walk from r has found by t if it is at v at t.
+    reached = np.zeros((steps, n), np.bool_)
+    before = np.zeros((steps, n), np.uint64)
+    reached[0, r] = True
+    before[0, r] = masks[0, r]
+    for t in range(steps - 1):
+        for v in range(n):
+            if not reached[t, v]:
+                continue
+            for e in range(succ_begin[v], succ_begin[v + 1]):
+                u = succ[e]
+                merged = before[t, v] | masks[t + 1, u]
+                before[t + 1, u] = before[t + 1, u] | merged if reached[t + 1, u] else merged
+                reached[t + 1, u] = True
+    capacity = 1024
+    all_live = np.empty(capacity, np.uint64)
+    all_dead = np.empty(capacity, np.int64)
+    begin = np.zeros((steps, n), np.int64)
+    end = np.zeros((steps, n), np.int64)
+    count = 0
+    for v in range(n):
+        if reached[steps - 1, v]:
+            if count == all_live.size:
+                all_live = _grown(all_live, count + 1)
+                all_dead = _grown(all_dead, count + 1)
+            begin[steps - 1, v] = count
+            all_live[count] = 0
+            all_dead[count] = 0
+            count += 1
+            end[steps - 1, v] = count
+    for t in range(steps - 2, -1, -1):
+        for v in range(n):
+            if not reached[t, v]:
+                continue
+            known = before[t, v]
+            room = popcount(known)
+            most = 0
+            for e in range(succ_begin[v], succ_begin[v + 1]):
+                u = succ[e]
+                most += end[t + 1, u] - begin[t + 1, u]
+            c_live = np.empty(most, np.uint64)
+            c_extra = np.empty(most, np.int64)
+            m = 0
+            for e in range(succ_begin[v], succ_begin[v + 1]):
+                u = succ[e]
+                found = masks[t + 1, u]
+                for s in range(begin[t + 1, u], end[t + 1, u]):
+                    merged = all_live[s] | found
+                    kept = merged & known
+                    extra = all_dead[s] + popcount(merged) - popcount(kept)
+                    if room + extra >= value:
+                        c_live[m] = kept
+                        c_extra[m] = extra
+                        m += 1
+            if m == 0:
+                continue
+            # One entry per L, its largest d (the Python bucket).
+            order = np.argsort(c_live[:m], kind="mergesort")
+            b_live = np.empty(m, np.uint64)
+            b_extra = np.empty(m, np.int64)
+            b_key = np.empty(m, np.int64)
+            size = 0
+            k = 0
+            while k < m:
+                lf = c_live[order[k]]
+                best = c_extra[order[k]]
+                k += 1
+                while k < m and c_live[order[k]] == lf:
+                    best = max(best, c_extra[order[k]])
+                    k += 1
+                b_live[size] = lf
+                b_extra[size] = best
+                b_key[size] = (best + popcount(lf)) * _PACK + best
+                size += 1
+            # Already ascending by L: stably by key, read backwards = descending (key, L).
+            ranked = np.argsort(b_key[:size], kind="mergesort")
+            front = np.empty(size, np.int64)
+            size_front = 0
+            for z in range(size - 1, -1, -1):
+                q = ranked[z]
+                lf = b_live[q]
+                d = b_extra[q]
+                dominated = False
+                for f in range(size_front):
+                    o = front[f]
+                    if b_extra[o] >= d:
+                        missing = lf & ~b_live[o]
+                        if missing == 0 or (b_extra[o] > d and popcount(missing) <= b_extra[o] - d):
+                            dominated = True
+                            break
+                if not dominated:
+                    front[size_front] = q
+                    size_front += 1
+            if count + size_front > all_live.size:
+                all_live = _grown(all_live, count + size_front)
+                all_dead = _grown(all_dead, count + size_front)
+            begin[t, v] = count
+            for f in range(size_front):
+                all_live[count] = b_live[front[f]]
+                all_dead[count] = b_extra[front[f]]
+                count += 1
+            end[t, v] = count
+    on = end > begin
+    return on, begin, end, all_live[:count], all_dead[:count]

@@ -37,6 +37,12 @@ gain reaches it plus one, the most being bounded twice: along any walk through o
 trajectories' nodes, and along walks that also find the objects the state still needs
 (:class:`_ObjectFuture`).
 
+**Compiled.** Where the objects fit 64 bits, the forward program and TA's bound tables run
+compiled (:mod:`real2sim.evaluate.compiled`, numba): the same program on flat arrays, making,
+merging, ordering and keeping states in the order below, so every value, trajectory and state
+count is the Python program's (tests compare the two); about 10x faster. The Python program
+stays for larger object sets and where numba cannot load.
+
 Complexity: at most ``T * |V| * 2^K`` states for ``K`` reachable objects (the problem is an
 orienteering problem, NP-hard in general); in practice dominance and the bounds keep a few
 thousand to a few tens of thousands (see docs/evaluate.md for measured times).
@@ -46,6 +52,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import pairwise
 from typing import Any
 
@@ -138,10 +145,24 @@ class _Suffixes:
 
     value: int
     layers: list[dict[int, Any]]
-    pairs: list[dict[int, list[tuple[int, int]]]]
+    built_pairs: list[dict[int, list[tuple[int, int]]]] | None = None
+    """``pairs`` as the Python program made them (None: made from ``layers`` when asked)."""
     flat: Any = None
     """For the compiled program: ``(on, begin, end, L, d)``, ``on[t, v]`` whether an optimal
     trajectory can be at v at t and ``[begin[t, v], end[t, v])`` its sets in ``L``, ``d``."""
+
+    @cached_property
+    def pairs(self) -> list[dict[int, list[tuple[int, int]]]]:
+        """Per timestep, node -> its sets as ``(L, d)`` pairs."""
+        if self.built_pairs is not None:
+            return self.built_pairs
+        return [
+            {
+                v: list(zip(live.tolist(), dead.tolist(), strict=True))
+                for v, (live, dead) in layer.items()
+            }
+            for layer in self.layers
+        ]
 
 
 class EpisodeSearch:
@@ -527,6 +548,10 @@ class EpisodeSearch:
         cached = self._suffix.get(key)
         if cached is not None:
             return cached
+        if self._compiled:
+            suffixes = self._compiled_suffix_sets(r, value)
+            self._suffix[key] = suffixes
+            return suffixes
         n, succ, masks, steps = len(self.succ), self.succ, self.masks, self.steps
         pre = self._prefix_union(r)
         layers: list[dict[int, list[tuple[int, int]]]] = [{} for _ in range(steps)]
@@ -593,6 +618,26 @@ class EpisodeSearch:
         suffixes = _Suffixes(value, result, layers, flat)
         self._suffix[key] = suffixes
         return suffixes
+
+    def _compiled_suffix_sets(self, r: int, value: int) -> _Suffixes:
+        """:meth:`suffix_sets` by the compiled program (the same sets, in the same order)."""
+        import numpy as np
+
+        from real2sim.evaluate import compiled
+
+        begin_moves, moves, masks = self._episode_arrays()[:3]
+        flat = compiled.suffix_sets(r, value, begin_moves, moves, masks)
+        on, begin, end, suffix_live, suffix_dead = flat
+        layers: list[dict[int, Any]] = []
+        for t in range(self.steps):
+            starts, ends = begin[t].tolist(), end[t].tolist()
+            layers.append(
+                {
+                    v: (suffix_live[starts[v] : ends[v]], suffix_dead[starts[v] : ends[v]])
+                    for v in np.flatnonzero(on[t]).tolist()
+                }
+            )
+        return _Suffixes(value, layers, None, flat)
 
     def live(self, t: int, v: int) -> int:
         """The objects a walk at ``v`` at timestep index ``t`` (0-based) can still find later."""
