@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_doms import connected_random_edges, dom_document, random_walk
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,14 +21,6 @@ from real2sim.evaluate import optimum, protocol, rules
 from real2sim.evaluate.task import DomView
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
-
-
-def _walk(dom: DomView, start: str, rng: random.Random, no_stay: bool) -> list[str]:
-    walk = [start]
-    for _ in range(dom.steps - 1):
-        moves = dom.moves(walk[-1], no_stay)
-        walk.append(moves[rng.randrange(len(moves))])
-    return walk
 
 
 def _both(dom: DomView, episode: int, no_stay: bool, starts: list[str], seed: int) -> int:
@@ -44,8 +37,8 @@ def _both(dom: DomView, episode: int, no_stay: bool, starts: list[str], seed: in
         sets, expected_sets = fast.suffix_sets(r, best.value), slow.suffix_sets(r, best.value)
         assert sets.pairs == expected_sets.pairs  # the same sets at each (t, v), in order
         assert [list(layer) for layer in sets.layers] == [list(la) for la in expected_sets.layers]
-        walks = [_walk(dom, start, rng, no_stay) for _ in range(2)]
-        walks.append(list(best.trajectory[:1]) + _walk(dom, start, rng, no_stay)[1:])
+        walks = [random_walk(dom, start, rng, no_stay) for _ in range(2)]
+        walks.append(list(best.trajectory[:1]) + random_walk(dom, start, rng, no_stay)[1:])
         for walk in walks:
             aligned, expected = fast.alignment(best, walk), slow.alignment(reference, walk)
             assert aligned == expected, (start, walk)
@@ -54,31 +47,13 @@ def _both(dom: DomView, episode: int, no_stay: bool, starts: list[str], seed: in
 
 
 def _random_document(rng: random.Random, nodes: int, steps: int, objects: int) -> dict[str, Any]:
-    edges = [(a, b) for a in range(nodes) for b in range(a + 1, nodes) if rng.random() < 0.35]
-    edges += [(v - 1, v) for v in range(1, nodes)]  # connected: no_stay always has moves
     paths = {
         f"o{k}": [rng.randrange(nodes)] * steps
         if rng.random() < 0.3
         else [rng.randrange(nodes) for _ in range(steps)]
         for k in range(objects)
     }
-    return {
-        "format": "real2sim/dom",
-        "version": 1,
-        "params": {"scenario": "random"},
-        "graph": {
-            "directed": False,
-            "multigraph": False,
-            "graph": {},
-            "nodes": [{"id": str(v)} for v in range(nodes)],
-            "edges": [{"source": str(a), "target": str(b)} for a, b in edges],
-        },
-        "steps": steps,
-        "objects": [{"name": name} for name in paths],
-        "episodes": [
-            {"episode": 1, "seed": 1, "paths": {k: [str(v) for v in p] for k, p in paths.items()}}
-        ],
-    }
+    return dom_document(nodes, connected_random_edges(rng, nodes, 0.35), [paths], first_seed=1)
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)

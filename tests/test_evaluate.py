@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers_doms import dom_document
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -41,25 +42,7 @@ def make_dom(
     scenario: str = "random",
 ) -> dict[str, Any]:
     """A minimal DOM document: nodes "0".."n-1", one path (node numbers) per object."""
-    steps = len(next(iter(episodes[0].values()))) if episodes[0] else 1
-    return {
-        "format": "real2sim/dom",
-        "version": 1,
-        "params": {"scenario": scenario},
-        "graph": {
-            "directed": False,
-            "multigraph": False,
-            "graph": {},
-            "nodes": [{"id": str(v)} for v in range(nodes)],
-            "edges": [{"source": str(a), "target": str(b), "distance": 1.0} for a, b in edges],
-        },
-        "steps": steps,
-        "objects": [{"name": name} for name in episodes[0]],
-        "episodes": [
-            {"episode": i + 1, "seed": i, "paths": {k: [str(v) for v in p] for k, p in ep.items()}}
-            for i, ep in enumerate(episodes)
-        ],
-    }
+    return dom_document(nodes, edges, episodes, scenario)
 
 
 def line(n: int) -> list[tuple[int, int]]:

@@ -22,6 +22,7 @@ from typing import Any
 
 import pytest
 from helpers_build import UNSET_VARIABLES
+from helpers_doms import dom_document
 from helpers_graphs import build_graph, line_graph, scene_graph_document
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -58,27 +59,7 @@ def flat(text: str) -> str:
 
 def make_dom(nodes: int, edges: list[tuple[int, int]], paths: dict[str, list[int]]) -> DomView:
     """A one-episode DOM on nodes "0".."n-1"."""
-    steps = len(next(iter(paths.values())))
-    document = {
-        "format": "real2sim/dom",
-        "version": 1,
-        "params": {"scenario": "random"},
-        "graph": {
-            "directed": False,
-            "multigraph": False,
-            "graph": {},
-            "nodes": [{"id": str(v)} for v in range(nodes)],
-            "edges": [{"source": str(a), "target": str(b), "distance": 1.0} for a, b in edges],
-        },
-        "steps": steps,
-        "objects": [{"name": name} for name in paths],
-        "episodes": [{"episode": 1, "seed": 1, "paths": _names(paths)}],
-    }
-    return DomView(document)
-
-
-def _names(paths: dict[str, list[int]]) -> dict[str, list[str]]:
-    return {name: [str(v) for v in path] for name, path in paths.items()}
+    return DomView(dom_document(nodes, edges, [paths], first_seed=1))
 
 
 def line(n: int) -> list[tuple[int, int]]:

@@ -10,6 +10,7 @@ import random
 from pathlib import Path
 
 import pytest
+from helpers_doms import connected_random_edges, dom_document, random_walk
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -37,45 +38,20 @@ def _same_as_reference(
     assert fast.ta == program.ta == alone.ta
 
 
-def _walk(dom: DomView, start: str, rng: random.Random, no_stay: bool) -> list[str]:
-    walk = [start]
-    for _ in range(dom.steps - 1):
-        moves = dom.moves(walk[-1], no_stay)
-        walk.append(moves[rng.randrange(len(moves))])
-    return walk
-
-
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 10**6), nodes=st.integers(2, 8), steps=st.integers(2, 8))
 def test_the_set_search_decides_as_the_former_one_on_random_doms(
     seed: int, nodes: int, steps: int
 ) -> None:
     rng = random.Random(seed)
-    edges = [(a, b) for a in range(nodes) for b in range(a + 1, nodes) if rng.random() < 0.4]
-    edges += [(v - 1, v) for v in range(1, nodes)]  # connected, so no_stay always has moves
+    edges = connected_random_edges(rng, nodes, 0.4)
     paths = {f"o{k}": [rng.randrange(nodes) for _ in range(steps)] for k in range(6)}
-    document = {
-        "format": "real2sim/dom",
-        "version": 1,
-        "params": {"scenario": "random"},
-        "graph": {
-            "directed": False,
-            "multigraph": False,
-            "graph": {},
-            "nodes": [{"id": str(v)} for v in range(nodes)],
-            "edges": [{"source": str(a), "target": str(b)} for a, b in edges],
-        },
-        "steps": steps,
-        "objects": [{"name": name} for name in paths],
-        "episodes": [
-            {"episode": 1, "seed": 1, "paths": {k: [str(v) for v in p] for k, p in paths.items()}}
-        ],
-    }
+    document = dom_document(nodes, edges, [paths], first_seed=1)
     dom = DomView(document)
     for no_stay in (False, True):
         search = optimum.EpisodeSearch(dom.episode(0), no_stay)
         for start in dom.node_ids[:3]:
-            _same_as_reference(search, start, _walk(dom, start, rng, no_stay))
+            _same_as_reference(search, start, random_walk(dom, start, rng, no_stay))
 
 
 @pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
@@ -91,7 +67,9 @@ def test_the_set_search_decides_as_the_former_one_on_a_matterport_scan() -> None
             # The program alone on one of them: it is slower than the search on this scan
             # (8 to 28 s on the others of the first episode).
             program_too = e == 0 and k == 2
-            _same_as_reference(search, start, _walk(dom, start, rng, no_stay=True), program_too)
+            _same_as_reference(
+                search, start, random_walk(dom, start, rng, no_stay=True), program_too
+            )
 
 
 @pytest.mark.skipif(not (SHARED / "data" / "mp3d").is_dir(), reason="needs ../shared/data/mp3d")
@@ -113,7 +91,7 @@ def test_the_integer_program_proves_what_the_search_takes_long_to_on_a_large_sca
     for start in protocol.choose_starts(dom, 3, 0, no_stay=True):
         if handed_over:
             break
-        walk = _walk(dom, start, rng, no_stay=True)
+        walk = random_walk(dom, start, rng, no_stay=True)
         best = search.optimum(start)
         by_time = search.alignment(best, walk)
         now = set_alignment(search, best, walk, [by_time.trajectory])

@@ -42,6 +42,16 @@ def popcount(x: np.uint64) -> np.int64:
     return np.int64((x * _H01) >> _S56)
 
 
+@njit(cache=True, inline="always")
+def _dominates(other_dead: int, other_live: np.uint64, dead: int, live_found: np.uint64) -> bool:
+    """Does ``(L', d')`` dominate ``(L, d)``: ``d' >= d + |L - L'|`` (every continuation
+    finds at least as many objects from it)?"""
+    if other_dead < dead:
+        return False
+    missing = live_found & ~other_live
+    return bool(missing == 0 or (other_dead > dead and popcount(missing) <= other_dead - dead))
+
+
 @njit(cache=True)
 def _grown(array: np.ndarray, size: int) -> np.ndarray:
     bigger = np.empty(max(size, 2 * array.size), dtype=array.dtype)
@@ -258,11 +268,9 @@ def forward(
                 dominated = False
                 for f in range(size_front):
                     o = front[f]
-                    if u_agree[o] >= a and u_dead[o] >= d:
-                        missing = lf & ~u_live[o]
-                        if missing == 0 or (u_dead[o] > d and popcount(missing) <= u_dead[o] - d):
-                            dominated = True
-                            break
+                    if u_agree[o] >= a and _dominates(u_dead[o], u_live[o], d, lf):
+                        dominated = True
+                        break
                 if dominated:
                     continue
                 if (
@@ -545,11 +553,9 @@ def suffix_sets(
                 dominated = False
                 for f in range(size_front):
                     o = front[f]
-                    if b_extra[o] >= d:
-                        missing = lf & ~b_live[o]
-                        if missing == 0 or (b_extra[o] > d and popcount(missing) <= b_extra[o] - d):
-                            dominated = True
-                            break
+                    if _dominates(b_extra[o], b_live[o], d, lf):
+                        dominated = True
+                        break
                 if not dominated:
                     front[size_front] = q
                     size_front += 1

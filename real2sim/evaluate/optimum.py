@@ -293,24 +293,12 @@ class EpisodeSearch:
             )
         reachable = self._findable[0][r].bit_count()
         upper = min(reachable, self.masks[0][r].bit_count() + self._new[0][r])
-        if self._compiled:
-            lower, trajectory = self._compiled_best(self._run(r, 0, beam=BEAM_WIDTH), 0, False)
-        else:
-            layers = self._forward(r, threshold=0, beam=BEAM_WIDTH)
-            lower, trajectory = self._best(layers, threshold=0)
+        lower, trajectory, _ = self._program(r, 0, beam=BEAM_WIDTH)
         value, states = lower, 0
         if lower < upper:
-            if self._compiled:
-                run = self._run(r, lower + 1)
-                states = len(run[1])
-                found, path = self._compiled_best(run, lower + 1, False)
-                if path:
-                    value, trajectory = found, path
-            else:
-                exact = self._forward(r, threshold=lower + 1)
-                states = sum(len(states_at) for layer in exact for states_at in layer.values())
-                if exact[-1]:
-                    value, trajectory = self._best(exact, threshold=lower + 1)
+            found, path, states = self._program(r, lower + 1)
+            if path:
+                value, trajectory = found, path
         return Optimum(
             start=start,
             value=value,
@@ -433,7 +421,35 @@ class EpisodeSearch:
             layers.append(layer)
         return layers
 
-    def _run(
+    def _program(
+        self,
+        r: int,
+        threshold: int,
+        agent: Sequence[int] | None = None,
+        beam: int | None = None,
+        suffix: _Suffixes | None = None,
+        agreement_floor: int = 0,
+        agreement_future: Any = None,
+        object_future: _ObjectFuture | None = None,
+    ) -> tuple[int, list[int], int]:
+        """The forward program, compiled or in Python: the best final state with at least
+        ``threshold`` objects (with an agent: the most agreement; else the most objects), as
+        ``(its objects or agreement, its trajectory, states kept)``; ``(-1, [], states)`` if
+        no final state is left."""
+        arguments = (agent, beam, suffix, agreement_floor, agreement_future, object_future)
+        if self._compiled:
+            run = self._compiled_program(r, threshold, *arguments)
+            figure, path = self._compiled_best(run, threshold, agent is not None)
+            return figure, path, len(run[1])
+        layers = self._forward(r, threshold, *arguments)
+        states = sum(len(states_at) for layer in layers for states_at in layer.values())
+        if not layers[-1]:
+            return -1, [], states
+        if agent is not None:
+            return (*self._best_agreement(layers, threshold), states)
+        return (*self._best(layers, threshold), states)
+
+    def _compiled_program(
         self,
         r: int,
         threshold: int,
@@ -708,17 +724,11 @@ class EpisodeSearch:
         future = self._agreement_future(agent, suffix)
         start_agree = 1 if agent[0] == r else 0
         upper = start_agree + int(future[0][r])
-        if self._compiled:
-            lower, best = self._compiled_best(
-                self._run(r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix),
-                optimum.value,
-                True,
-            )
-        else:
-            layers = self._forward(
-                r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix
-            )
-            lower, best = self._best_agreement(layers, optimum.value)
+        lower, best, _ = self._program(
+            r, optimum.value, agent, beam=ALIGNMENT_BEAM_WIDTH, suffix=suffix
+        )
+        if not best:
+            raise AssertionError("no optimal trajectory survived the search")
         states = 0
         by_object = None
         if lower < upper:  # the object-aware bound costs a little: only when it can help
@@ -727,8 +737,8 @@ class EpisodeSearch:
             start_live = start_bits & self._live[0][r]
             start_dead = start_bits.bit_count() - start_live.bit_count()
             upper = min(upper, start_agree + by_object.bound(0, r, start_live, start_dead))
-        if lower < upper and self._compiled:
-            run = self._run(
+        if lower < upper:
+            _, path, states = self._program(
                 r,
                 optimum.value,
                 agent,
@@ -737,23 +747,8 @@ class EpisodeSearch:
                 agreement_future=future,
                 object_future=by_object,
             )
-            states = len(run[1])
-            _, path = self._compiled_best(run, optimum.value, True)
             if path:
                 best = path
-        elif lower < upper:
-            layers = self._forward(
-                r,
-                optimum.value,
-                agent,
-                suffix=suffix,
-                agreement_floor=lower + 1,
-                agreement_future=future,
-                object_future=by_object,
-            )
-            states = sum(len(states_at) for layer in layers for states_at in layer.values())
-            if layers[-1]:
-                _, best = self._best_agreement(layers, optimum.value)
         aligned = tuple(self.dom.node_ids[v] for v in best)
         agreement = sum(1 for a, b in zip(aligned, trajectory, strict=True) if a == b)
         return Alignment(agreement, self.steps, aligned, states)
